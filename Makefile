@@ -1,0 +1,52 @@
+# Two commands on a fresh machine: `make run` and `make test`. Both build .venv themselves.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+SCENARIO ?= velocity-tracking
+PYTEST_ARGS ?=
+
+.PHONY: all setup run test test-fast bench lint fmt video clean
+
+all: test
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+## run: the whole stack with the virtual pilot (lockstep), writing runs/<scenario>/report.md
+run: $(STAMP)
+	$(VENV)/bin/telelocomotion run --scenario $(SCENARIO) --out runs/$(SCENARIO)
+
+## test: every test, including the slow end-to-end ones
+test: $(STAMP)
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+## test-fast: unit tests only
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
+## bench: measure, print a table, write runs/bench.json
+bench: $(STAMP)
+	$(PY) -m bench
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+fmt: $(STAMP)
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+## video: render a video of the last run (needs Debian's libosmesa6, installed here if missing)
+video: $(STAMP)
+	@$(PY) -c "import ctypes.util,sys; sys.exit(0 if ctypes.util.find_library('OSMesa') else 1)" || \
+		(apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null)
+	MUJOCO_GL=osmesa $(VENV)/bin/telelocomotion video runs/$(SCENARIO)
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache .ruff_cache .hypothesis

@@ -1,0 +1,286 @@
+"""The one config loader: dataclass defaults <- TOML file <- environment <- command line.
+
+Every service describes its configuration as a dataclass (nested dataclasses for
+tables). ``load`` fills it from, in order of increasing precedence:
+
+1. the dataclass defaults,
+2. a TOML file (``--config FILE``),
+3. environment variables ``TELE_<TABLE>__<KEY>=value`` (``__`` separates levels),
+4. command-line overrides ``--set table.key=value``.
+
+Values from the environment and the command line are parsed as TOML values
+(``1.5``, ``true``, ``"text"``, ``["a", "b"]``), falling back to a bare string.
+An unknown key, a wrong type or a value outside a ``Literal`` raises ``ConfigError``
+naming the key, where it came from, and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin
+
+T = TypeVar("T")
+
+ENV_PREFIX = "TELE_"
+
+
+class ConfigError(ValueError):
+    """A configuration value that cannot be used; the message names key, source and allowed."""
+
+
+# ----------------------------------------------------------------------------------------
+# Shared tables
+# ----------------------------------------------------------------------------------------
+@dataclass
+class ZenohConfig:
+    """How a process joins the Zenoh network (DESIGN section 3)."""
+
+    mode: Literal["peer", "client", "router"] = "peer"
+    connect: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    listen: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:0"])
+    multicast_scouting: bool = False
+    gossip: bool = True
+    lowlatency: bool = False
+    connect_timeout_s: float = 5.0
+
+
+@dataclass
+class TimingConfig:
+    """Time and modes (DESIGN section 5)."""
+
+    mode: Literal["lockstep", "realtime"] = "lockstep"
+    dt: float = 0.001
+    lockstep_timeout_s: float = 2.0  # a missing input past this is a fault
+    stale_s: float = 0.05  # realtime: an input older than this is stale
+    health_hz: float = 10.0
+
+
+@dataclass
+class RobotConstants:
+    """Tello (DESIGN section 7)."""
+
+    mass: float = 15.8
+    lip_height: float = 0.58
+    thigh: float = 0.2286
+    shank: float = 0.26
+    max_step: float = 0.5
+    foot_width: float = 0.252  # distance between the hip roll axes (2 x 0.126)
+    friction: float = 1.0
+
+
+@dataclass
+class HumanConstants:
+    """The pilot and the HMI (DESIGN section 7)."""
+
+    mass: float = 76.0
+    lip_height: float = 1.05
+    swing_on_z: float = 0.007  # foot z above which the foot is in swing
+    contact_z: float = 0.004  # foot z below which the foot is in contact
+    joystick_base_separation: float = 1.525
+    foot_width: float = 0.175
+
+
+@dataclass
+class GaitConstants:
+    t_ssp: float = 0.25
+    t_dsp: float = 0.075
+    z_cl: float = 0.06
+
+
+@dataclass
+class ServiceConfig:
+    """Fields every service has. Service configs subclass this and add their own tables."""
+
+    robot: str = "tello"
+    seed: int = 0
+    g: float = 9.81
+    zenoh: ZenohConfig = field(default_factory=ZenohConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
+    robot_model: RobotConstants = field(default_factory=RobotConstants)
+    human: HumanConstants = field(default_factory=HumanConstants)
+    gait: GaitConstants = field(default_factory=GaitConstants)
+
+    @property
+    def omega_robot(self) -> float:
+        return math.sqrt(self.g / self.robot_model.lip_height)
+
+    @property
+    def omega_human(self) -> float:
+        return math.sqrt(self.g / self.human.lip_height)
+
+
+# ----------------------------------------------------------------------------------------
+# Loader
+# ----------------------------------------------------------------------------------------
+def load(
+    cls: type[T],
+    file: str | Path | None = None,
+    overrides: Sequence[str] = (),
+    env: Mapping[str, str] | None = None,
+    env_prefix: str = ENV_PREFIX,
+) -> T:
+    """Build ``cls`` from defaults, then ``file``, then ``env``, then ``overrides``."""
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    data: dict[str, Any] = {}
+    if file is not None:
+        path = Path(file)
+        try:
+            with path.open("rb") as fh:
+                from_file = tomllib.load(fh)
+        except FileNotFoundError:
+            raise ConfigError(f"config file {path} does not exist") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"config file {path}: not valid TOML ({exc})") from None
+        _merge(data, from_file, cls, f"file {path}", ())
+    env = os.environ if env is None else env
+    for name, raw in sorted(env.items()):
+        if not name.startswith(env_prefix) or name == env_prefix:
+            continue
+        dotted = name[len(env_prefix) :].lower().split("__")
+        _set_dotted(data, dotted, _parse_value(raw), cls, f"environment variable {name}")
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected KEY=VALUE (e.g. timing.mode=realtime)")
+        key, raw = item.split("=", 1)
+        _set_dotted(data, key.strip().split("."), _parse_value(raw), cls, f"override {item!r}")
+    return _build(cls, data, ())
+
+
+def _parse_value(raw: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
+def _fields(cls: type) -> dict[str, dataclasses.Field]:
+    return {f.name: f for f in dataclasses.fields(cls)}
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _merge(dst: dict, src: Mapping, cls: type, source: str, prefix: tuple[str, ...]) -> None:
+    fields = _fields(cls)
+    hints = _hints(cls)
+    for key, value in src.items():
+        if key not in fields:
+            _unknown(key, prefix, fields, source)
+        hint = hints[key]
+        if dataclasses.is_dataclass(hint):
+            if not isinstance(value, Mapping):
+                raise ConfigError(
+                    f"{_dotted(prefix, key)} ({source}): expected a table of "
+                    f"{sorted(_fields(hint))}, got {value!r}"
+                )
+            _merge(dst.setdefault(key, {}), value, hint, source, (*prefix, key))
+        else:
+            dst[key] = (value, source)
+
+
+def _set_dotted(dst: dict, path: list[str], value: Any, cls: type, source: str) -> None:
+    *tables, leaf = path
+    cursor = dst
+    current: type = cls
+    prefix: tuple[str, ...] = ()
+    for name in tables:
+        fields = _fields(current)
+        hint = _hints(current).get(name)
+        if name not in fields or not dataclasses.is_dataclass(hint):
+            _unknown(name, prefix, fields, source)
+        cursor = cursor.setdefault(name, {})
+        current = hint
+        prefix = (*prefix, name)
+    _merge(cursor, {leaf: value}, current, source, prefix)
+
+
+def _unknown(key: str, prefix: tuple[str, ...], fields: Mapping, source: str) -> typing.NoReturn:
+    raise ConfigError(
+        f"unknown config key {_dotted(prefix, key)!r} ({source}); allowed keys here: "
+        f"{', '.join(sorted(fields))}"
+    )
+
+
+def _dotted(prefix: tuple[str, ...], key: str) -> str:
+    return ".".join((*prefix, key))
+
+
+def _build(cls: type[T], data: Mapping, prefix: tuple[str, ...]) -> T:
+    hints = _hints(cls)
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if not f.init or f.name not in data:
+            continue
+        hint = hints[f.name]
+        if dataclasses.is_dataclass(hint):
+            kwargs[f.name] = _build(hint, data[f.name], (*prefix, f.name))
+        else:
+            value, source = data[f.name]
+            kwargs[f.name] = _coerce(value, hint, _dotted(prefix, f.name), source)
+    return cls(**kwargs)
+
+
+def _coerce(value: Any, hint: Any, key: str, source: str) -> Any:
+    origin = get_origin(hint)
+    args = get_args(hint)
+    if origin is Literal:
+        if value not in args:
+            raise ConfigError(
+                f"{key} ({source}): {value!r} is not allowed; allowed values: "
+                f"{', '.join(repr(a) for a in args)}"
+            )
+        return value
+    if origin in (types.UnionType, typing.Union):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, key, source)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(f"{key} ({source}): {value!r} matches none of {hint}")
+    if origin in (list, tuple):
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key} ({source}): expected a list, got {value!r}")
+        item_hint = args[0] if args else Any
+        items = [_coerce(v, item_hint, f"{key}[{i}]", source) for i, v in enumerate(value)]
+        return items if origin is list else tuple(items)
+    if hint is Any:
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key} ({source}): expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{key} ({source}): expected a finite number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} ({source}): expected an integer, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} ({source}): expected true or false, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} ({source}): expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"{key} ({source}): unsupported config type {hint}")
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """The config as plain data (for reports and `--print-config`)."""
+    return dataclasses.asdict(cfg)

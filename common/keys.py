@@ -1,0 +1,69 @@
+"""Every Zenoh key expression of DESIGN section 3, built from one namespace."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+SERVICES = ("hmi_gateway", "reference", "controller", "sim", "pilot", "recorder", "launcher")
+
+
+@dataclass(frozen=True)
+class Keys:
+    """Key expressions of one robot's session: ``tele/{robot}/...``."""
+
+    robot: str = "tello"
+    root: str = "tele"
+
+    def __post_init__(self) -> None:
+        for part in (self.root, self.robot):
+            if not part or any(c in part for c in "/*$?#") or part.strip() != part:
+                raise ValueError(f"invalid key namespace part {part!r}")
+
+    @property
+    def ns(self) -> str:
+        return f"{self.root}/{self.robot}"
+
+    @property
+    def human_state(self) -> str:
+        return f"{self.ns}/human/state"
+
+    @property
+    def haptic(self) -> str:
+        return f"{self.ns}/human/haptic"
+
+    @property
+    def reference(self) -> str:
+        return f"{self.ns}/reference"
+
+    @property
+    def robot_state(self) -> str:
+        return f"{self.ns}/robot/state"
+
+    @property
+    def motor_command(self) -> str:
+        return f"{self.ns}/robot/command"
+
+    @property
+    def controller_status(self) -> str:
+        return f"{self.ns}/controller/status"
+
+    @property
+    def events(self) -> str:
+        return f"{self.ns}/events"
+
+    def health(self, service: str = "*") -> str:
+        return f"{self.ns}/health/{service}"
+
+    def alive(self, service: str = "*") -> str:
+        return f"{self.ns}/alive/{service}"
+
+    def ctl(self, service: str = "*") -> str:
+        return f"{self.ns}/ctl/{service}"
+
+    @property
+    def everything(self) -> str:
+        return f"{self.ns}/**"
+
+    def service_of(self, key: str) -> str:
+        """The last chunk of a health/alive/ctl key."""
+        return key.rsplit("/", 1)[-1]
