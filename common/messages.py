@@ -97,9 +97,7 @@ class Message:
             value = getattr(self, name)
             arr = np.asarray(value, dtype=meta["dtype"])
             if arr.shape != meta["shape"]:
-                raise ValueError(
-                    f"{self.KIND}.{name}: shape {arr.shape}, expected {meta['shape']}"
-                )
+                raise ValueError(f"{self.KIND}.{name}: shape {arr.shape}, expected {meta['shape']}")
             if arr is value and arr.flags.writeable:
                 arr = arr.copy()
             arr.flags.writeable = False

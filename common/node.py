@@ -1,0 +1,777 @@
+"""Zenoh runtime shared by every service: sessions, the Node base, lockstep inputs, pacing.
+
+This is the only module of the services that imports ``zenoh``.
+
+Threads of a node:
+- the *loop* thread runs ``Node.loop()`` (the service's 1 kHz work). It reads its inputs
+  by blocking on Zenoh channel handlers (``recv()``), never through Python callbacks.
+- the *service* thread publishes Health at ``timing.health_hz`` and wakes inputs whose
+  wait has timed out (a blocked ``recv()`` has no timeout in zenoh-python, so the
+  service thread puts an empty, session-local sample on that key; the input treats an
+  empty payload as a wake-up, and nothing leaves the process).
+- the main thread (``Node.main``) owns the signal handlers: SIGTERM/SIGINT set the stop
+  event, which wakes every input, and the loop returns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar, Generic, Literal, TypeVar
+
+import msgpack
+import numpy as np
+import zenoh
+
+from common import config as config_mod
+from common.config import ServiceConfig, ZenohConfig
+from common.keys import Keys
+from common.messages import DecodeError, Event, Health, Message, to_jsonable
+
+log = logging.getLogger("telelocomotion.node")
+
+M = TypeVar("M", bound=Message)
+QoS = Literal["control", "event", "bulk"]
+
+_WAKE = b""  # payload of a session-local wake-up sample; never a valid message
+
+
+class LockstepTimeout(RuntimeError):
+    """A lockstep input did not arrive in time (a fault, already reported as an Event)."""
+
+    def __init__(self, key: str, tick: int, timeout: float) -> None:
+        super().__init__(f"no message of tick {tick} on {key} within {timeout:.3f} s")
+        self.key = key
+        self.tick = tick
+
+
+# ----------------------------------------------------------------------------------------
+# Sessions
+# ----------------------------------------------------------------------------------------
+def zenoh_config(zc: ZenohConfig) -> zenoh.Config:
+    """A zenoh.Config for the DESIGN section 3 topology: explicit endpoints, no multicast."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(zc.mode))
+    conf.insert_json5("connect/endpoints", json.dumps(list(zc.connect)))
+    conf.insert_json5("listen/endpoints", json.dumps(list(zc.listen)))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(zc.multicast_scouting))
+    conf.insert_json5("scouting/gossip/enabled", json.dumps(zc.gossip))
+    if zc.mode != "router":
+        # Keep retrying the router while the stack comes up, but never forever.
+        conf.insert_json5("connect/timeout_ms", json.dumps(int(zc.connect_timeout_s * 1000)))
+        conf.insert_json5("connect/exit_on_failure", "true")
+    if zc.lowlatency:
+        conf.insert_json5("transport/unicast/lowlatency", "true")
+        conf.insert_json5("transport/unicast/qos/enabled", "false")
+    return conf
+
+
+def open_session(zc: ZenohConfig) -> zenoh.Session:
+    return zenoh.open(zenoh_config(zc))
+
+
+def open_router(listen: Sequence[str] = ("tcp/127.0.0.1:7447",)) -> zenoh.Session:
+    """A Zenoh router in this process (zenoh-python opens a session in router mode)."""
+    return open_session(ZenohConfig(mode="router", connect=[], listen=list(listen)))
+
+
+# QoS presets of DESIGN section 3.
+_QOS: dict[str, dict[str, Any]] = {
+    "control": {
+        "priority": zenoh.Priority.REAL_TIME,
+        "express": True,
+        "congestion_control": zenoh.CongestionControl.DROP,
+    },
+    "event": {
+        "reliability": zenoh.Reliability.RELIABLE,
+        "congestion_control": zenoh.CongestionControl.BLOCK,
+    },
+    "bulk": {"priority": zenoh.Priority.DATA_LOW},
+}
+
+
+# ----------------------------------------------------------------------------------------
+# Publishers and inputs
+# ----------------------------------------------------------------------------------------
+class Publisher:
+    """A declared publisher of messages with a per-publisher sequence counter."""
+
+    def __init__(self, session: zenoh.Session, key: str, qos: QoS) -> None:
+        if qos not in _QOS:
+            raise ValueError(f"qos {qos!r}: allowed values: {', '.join(_QOS)}")
+        self.key = key
+        self._pub = session.declare_publisher(key, **_QOS[qos])
+        self._seq = 0
+        self.sent = 0
+
+    def next_seq(self) -> int:
+        self._seq += 1
+        return self._seq
+
+    def put(self, msg: Message) -> None:
+        self._pub.put(msg.to_bytes())
+        self.sent += 1
+
+    def put_bytes(self, payload: bytes) -> None:
+        self._pub.put(payload)
+        self.sent += 1
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
+class Counters(dict):
+    """Health counters (name -> int)."""
+
+    def add(self, name: str, n: int = 1) -> None:
+        self[name] = self.get(name, 0) + n
+
+
+class _Input(Generic[M]):
+    """A subscription read by the loop thread through a Zenoh channel handler."""
+
+    def __init__(
+        self,
+        node: Node,
+        key: str,
+        cls: type[M],
+        handler: Any,
+    ) -> None:
+        self.key = key
+        self.cls = cls
+        self._node = node
+        self._sub = node.session.declare_subscriber(key, handler)
+        self._deadline = 0.0  # monotonic time at which the service thread wakes us
+        self.latest: M | None = None
+        self.latest_time = -math.inf  # monotonic time of receipt of `latest`
+        self.received = 0
+        self.rejected = 0
+
+    # -- decoding ------------------------------------------------------------------
+    def _decode(self, sample: Any) -> M | None:
+        payload = sample.payload.to_bytes()
+        if not payload:
+            return None  # a wake-up
+        try:
+            msg = self.cls.from_bytes(payload)
+        except DecodeError as exc:
+            self.rejected += 1
+            self._node.counters.add("rejected")
+            self._node.last_reject = str(exc)
+            return None
+        self.received += 1
+        self.latest = msg
+        self.latest_time = time.monotonic()
+        return msg
+
+    def _try(self) -> M | None:
+        """Decode everything queued, returning the newest valid message."""
+        newest = None
+        while True:
+            sample = self._sub.try_recv()
+            if sample is None:
+                return newest
+            msg = self._decode(sample)
+            if msg is not None:
+                newest = msg
+
+    def _recv_blocking(self, deadline: float) -> tuple[M | None, bool]:
+        """Block until a sample or a wake-up; returns (message or None, woke_up)."""
+        self._deadline = deadline
+        try:
+            sample = self._sub.recv()
+        finally:
+            self._deadline = 0.0
+        msg = self._decode(sample)
+        return msg, msg is None
+
+    def wake(self) -> None:
+        """Unblock a loop waiting on this input (called by the service thread or stop())."""
+        # A closing session raises: then nothing is waiting any more.
+        with contextlib.suppress(Exception):
+            self._node.session.put(
+                self.key, _WAKE, allowed_destination=zenoh.Locality.SESSION_LOCAL
+            )
+
+    def age(self, now: float | None = None) -> float:
+        """Seconds since the last valid message (inf if none)."""
+        return (time.monotonic() if now is None else now) - self.latest_time
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()
+
+
+class LatestInput(_Input[M]):
+    """Latest-value input (a ring of one), for control inputs in realtime mode."""
+
+    def __init__(self, node: Node, key: str, cls: type[M]) -> None:
+        super().__init__(node, key, cls, zenoh.handlers.RingChannel(1))
+        self._seen: M | None = None
+
+    def poll(self) -> M | None:
+        """The newest message not returned before, or None."""
+        msg = self._try()
+        if msg is None:
+            return None
+        self._seen = msg
+        return msg
+
+    def wait(self, timeout: float) -> M | None:
+        """Block up to ``timeout`` seconds for a new message."""
+        msg = self.poll()
+        if msg is not None:
+            return msg
+        deadline = time.monotonic() + timeout
+        while not self._node.stopping.is_set():
+            if timeout < 0.02:  # below the service thread's resolution: sleep-poll
+                time.sleep(min(5e-5, max(0.0, deadline - time.monotonic())))
+                msg = self.poll()
+            else:
+                msg, _ = self._recv_blocking(deadline)
+            if msg is not None:
+                self._seen = msg
+                return msg
+            if time.monotonic() >= deadline:
+                return None
+        return None
+
+
+class FifoInput(_Input[M]):
+    """A queue of messages (events): drain() returns every message since the last call."""
+
+    def __init__(self, node: Node, key: str, cls: type[M], capacity: int = 1024) -> None:
+        super().__init__(node, key, cls, zenoh.handlers.FifoChannel(capacity))
+
+    def drain(self) -> list[M]:
+        out = []
+        while True:
+            sample = self._sub.try_recv()
+            if sample is None:
+                return out
+            msg = self._decode(sample)
+            if msg is not None:
+                out.append(msg)
+
+
+class LockstepInput(_Input[M]):
+    """Delivers the message of an exact tick, in tick order (DESIGN section 5)."""
+
+    def __init__(
+        self, node: Node, key: str, cls: type[M], capacity: int = 256, max_ahead: int = 64
+    ) -> None:
+        super().__init__(node, key, cls, zenoh.handlers.FifoChannel(capacity))
+        self._ahead: dict[int, M] = {}
+        self._max_ahead = max_ahead
+        self.timeout = node.cfg.timing.lockstep_timeout_s
+
+    def _file(self, msg: M, tick: int) -> M | None:
+        if msg.tick == tick:
+            return msg
+        if msg.tick < tick:
+            self._node.counters.add("stale")  # older than wanted: already answered
+        elif len(self._ahead) < self._max_ahead:
+            self._ahead[msg.tick] = msg
+        else:
+            self._node.counters.add("dropped")
+        return None
+
+    def wait_for(self, tick: int, timeout: float | None = None) -> M | None:
+        """The message of ``tick`` (None for tick < 0). Raises LockstepTimeout."""
+        if tick < 0:
+            return None
+        if self._ahead:
+            msg = self._ahead.pop(tick, None)
+            for old in [t for t in self._ahead if t < tick]:
+                del self._ahead[old]
+                self._node.counters.add("stale")
+            if msg is not None:
+                return msg
+        timeout = self.timeout if timeout is None else timeout
+        deadline = time.monotonic() + timeout
+        # Fast path: whatever is already queued.
+        while (sample := self._sub.try_recv()) is not None:
+            msg = self._decode(sample)
+            if msg is not None and self._file(msg, tick) is not None:
+                return msg
+        while True:
+            if self._node.stopping.is_set():
+                raise LockstepTimeout(self.key, tick, 0.0)
+            msg, woke = self._recv_blocking(deadline)
+            if msg is not None and self._file(msg, tick) is not None:
+                return msg
+            if woke and time.monotonic() >= deadline:
+                self._node.counters.add("lockstep_timeouts")
+                self._node.fault("lockstep_timeout", key=self.key, tick=tick)
+                raise LockstepTimeout(self.key, tick, timeout)
+
+
+# ----------------------------------------------------------------------------------------
+# Pacing and statistics
+# ----------------------------------------------------------------------------------------
+class Pacer:
+    """Wall-clock pacing for realtime mode; counts overruns instead of drifting."""
+
+    def __init__(self, dt: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.dt = dt
+        self._clock = clock
+        self._next = clock() + dt
+        self.overruns = 0
+        self.ticks = 0
+
+    def wait(self) -> int:
+        """Sleep to the next period; returns the periods missed since the last call."""
+        self.ticks += 1
+        now = self._clock()
+        missed = 0
+        if now > self._next + self.dt:
+            missed = int((now - self._next) / self.dt)
+            self.overruns += missed
+            self._next += missed * self.dt
+        remaining = self._next - now
+        if remaining > 0:
+            time.sleep(remaining)
+        self._next += self.dt
+        return missed
+
+
+class TickStats:
+    """Tick compute times in a preallocated ring; percentiles computed off the loop."""
+
+    def __init__(self, size: int = 2000) -> None:
+        self._buf = np.zeros(size)
+        self._i = 0
+        self.count = 0
+
+    def add(self, seconds: float) -> None:
+        self._buf[self._i] = seconds
+        self._i = (self._i + 1) % self._buf.size
+        self.count += 1
+
+    def percentiles_us(self) -> tuple[float, float]:
+        n = min(self.count, self._buf.size)
+        if n == 0:
+            return 0.0, 0.0
+        p50, p99 = np.percentile(self._buf[:n], [50, 99])
+        return float(p50 * 1e6), float(p99 * 1e6)
+
+
+# ----------------------------------------------------------------------------------------
+# Node base
+# ----------------------------------------------------------------------------------------
+class Node:
+    """Base of every service node: a core wired to Zenoh.
+
+    Subclasses declare publishers and inputs in ``__init__`` and implement ``loop()``.
+    """
+
+    SERVICE: ClassVar[str] = "node"
+
+    def __init__(
+        self,
+        name: str,
+        cfg: ServiceConfig,
+        session: zenoh.Session | None = None,
+    ) -> None:
+        self.name = name
+        self.cfg = cfg
+        self.keys = Keys(cfg.robot)
+        self.stopping = threading.Event()
+        self.counters = Counters()
+        self.last_reject = ""
+        self.state = "starting"
+        self.stats = TickStats()
+        self.exit_code = 0
+        self._own_session = session is None
+        self.session = open_session(cfg.zenoh) if session is None else session
+        self._inputs: list[_Input] = []
+        self._publishers: list[Publisher] = []
+        self._events = self.publisher(self.keys.events, qos="event")
+        self._health = self.publisher(self.keys.health(name), qos="bulk")
+        self._queryable = self.session.declare_queryable(
+            self.keys.ctl(name), zenoh.handlers.FifoChannel(64)
+        )
+        self._token = self.session.liveliness().declare_token(self.keys.alive(name))
+        self._loop_thread: threading.Thread | None = None
+        self._service_thread = threading.Thread(
+            target=self._service, name=f"{name}-service", daemon=True
+        )
+        self._closed = False
+        self._ticks_at_health = 0
+        self._t_health = time.monotonic()
+        self._service_thread.start()
+
+    # -- declarations -----------------------------------------------------------------
+    def publisher(self, key: str, qos: QoS = "control") -> Publisher:
+        pub = Publisher(self.session, key, qos)
+        self._publishers.append(pub)
+        return pub
+
+    def latest_input(self, key: str, cls: type[M]) -> LatestInput[M]:
+        inp = LatestInput(self, key, cls)
+        self._inputs.append(inp)
+        return inp
+
+    def fifo_input(self, key: str, cls: type[M], capacity: int = 1024) -> FifoInput[M]:
+        inp = FifoInput(self, key, cls, capacity)
+        self._inputs.append(inp)
+        return inp
+
+    def lockstep_input(self, key: str, cls: type[M], capacity: int = 256) -> LockstepInput[M]:
+        inp = LockstepInput(self, key, cls, capacity)
+        self._inputs.append(inp)
+        return inp
+
+    # -- what subclasses use ------------------------------------------------------------
+    @property
+    def lockstep(self) -> bool:
+        return self.cfg.timing.mode == "lockstep"
+
+    def loop(self) -> None:
+        """The service's main loop; returns soon after ``self.stopping`` is set."""
+        while not self.stopping.wait(0.05):
+            self.process_control()
+
+    def handle_control(self, op: str, args: dict) -> dict:
+        """Answer a control request (``ctl`` queryable). Override; return a plain dict."""
+        raise ValueError(f"unknown op {op!r}; allowed: status")
+
+    def on_stop(self) -> None:
+        """Called on the loop thread after ``loop()`` returns, before undeclaring."""
+
+    def count(self, name: str, n: int = 1) -> None:
+        self.counters.add(name, n)
+
+    def record_tick(self, seconds: float) -> None:
+        self.stats.add(seconds)
+
+    def set_state(self, state: str) -> None:
+        self.state = state
+
+    def event(self, kind: str, tick: int = -1, t: float = 0.0, **payload: Any) -> None:
+        msg = Event(
+            seq=self._events.next_seq(),
+            tick=tick,
+            t=t,
+            kind=kind,
+            source=self.name,
+            payload=_plain(payload),
+        )
+        self._events.put(msg)
+
+    def fault(self, reason: str, **payload: Any) -> None:
+        """Report a fault (Event + Health faulted); the loop decides on the safe action."""
+        self.count("faults")
+        self.set_state("faulted")
+        self.event("fault", reason=reason, **payload)
+
+    def process_control(self) -> int:
+        """Answer queued control requests; call from the loop. Returns how many."""
+        n = 0
+        while (query := self._queryable.try_recv()) is not None:
+            n += 1
+            reply = self._answer(query)
+            try:
+                query.reply(query.key_expr, msgpack.packb(reply, use_bin_type=True))
+            except Exception as exc:  # the querier may have gone; never kill the loop
+                self.count("control_reply_failed")
+                log.debug("control reply failed: %s", exc)
+            query.drop()
+        return n
+
+    def _answer(self, query: Any) -> dict:
+        try:
+            raw = query.payload.to_bytes() if query.payload is not None else b""
+            req = msgpack.unpackb(raw, raw=False) if raw else {}
+            if not isinstance(req, dict) or not isinstance(req.get("op"), str):
+                raise ValueError("request must be a map with a string 'op'")
+            args = req.get("args") or {}
+            if not isinstance(args, dict):
+                raise ValueError("'args' must be a map")
+            if req["op"] == "status":
+                return {"ok": True, "health": to_jsonable(self.health_message())}
+            result = self.handle_control(req["op"], args)
+            return {"ok": True, **(result or {})}
+        except Exception as exc:
+            self.count("control_errors")
+            return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+
+    # -- health -------------------------------------------------------------------
+    def health_message(self) -> Health:
+        now = time.monotonic()
+        dt = max(now - self._t_health, 1e-9)
+        rate = (self.stats.count - self._ticks_at_health) / dt
+        self._ticks_at_health = self.stats.count
+        self._t_health = now
+        p50, p99 = self.stats.percentiles_us()
+        counters = dict(self.counters)
+        prefix = len(self.keys.ns) + 1
+        for inp in self._inputs:
+            counters[f"received:{inp.key[prefix:]}"] = inp.received
+        return Health(
+            seq=self._health.next_seq(),
+            t=now,
+            service=self.name,
+            state=self.state,
+            loop_rate_hz=rate,
+            tick_p50_us=p50,
+            tick_p99_us=p99,
+            counters=counters,
+        )
+
+    def _service(self) -> None:
+        period = 1.0 / max(self.cfg.timing.health_hz, 0.1)
+        next_health = time.monotonic()
+        while not self.stopping.is_set():
+            now = time.monotonic()
+            for inp in self._inputs:
+                deadline = inp._deadline
+                if deadline and now >= deadline:
+                    inp.wake()
+            if now >= next_health:
+                next_health = now + period
+                try:
+                    self._health.put(self.health_message())
+                except Exception as exc:
+                    log.debug("health publish failed: %s", exc)
+            self.stopping.wait(min(0.01, period))
+
+    # -- life cycle -----------------------------------------------------------------
+    def run(self) -> None:
+        """Run the loop on the calling thread, then tear down. Sets ``exit_code``."""
+        try:
+            if self.state == "starting":
+                self.set_state("ready")
+            self.loop()
+        except LockstepTimeout as exc:
+            if not self.stopping.is_set():
+                log.error("%s: %s", self.name, exc)
+                self.exit_code = 1
+        except Exception:
+            log.exception("%s: loop failed", self.name)
+            self.exit_code = 1
+            with contextlib.suppress(Exception):
+                self.fault("exception")
+        finally:
+            self.set_state("stopping")
+            try:
+                self.on_stop()
+            except Exception:
+                log.exception("%s: on_stop failed", self.name)
+            self.close()
+
+    def start(self) -> threading.Thread:
+        """Run the node on a thread of its own (in-process use and tests)."""
+        self._loop_thread = threading.Thread(target=self.run, name=f"{self.name}-loop")
+        self._loop_thread.start()
+        return self._loop_thread
+
+    def stop(self) -> None:
+        """Ask the loop to finish (from any thread); wakes every blocked input."""
+        if self.stopping.is_set():
+            return
+        self.stopping.set()
+        for inp in self._inputs:
+            inp.wake()
+
+    def join(self, timeout: float | None = 5.0) -> bool:
+        if self._loop_thread is not None:
+            self._loop_thread.join(timeout)
+            return not self._loop_thread.is_alive()
+        return True
+
+    def close(self) -> None:
+        """Undeclare everything, then close the session if this node opened it."""
+        if self._closed:
+            return
+        self._closed = True
+        self.stopping.set()
+        self._service_thread.join(2.0)
+        with contextlib.suppress(Exception):
+            self._health.put(self.health_message())
+        for inp in self._inputs:
+            _quiet(inp.undeclare)
+        for pub in self._publishers:
+            _quiet(pub.undeclare)
+        _quiet(self._queryable.undeclare)
+        _quiet(self._token.undeclare)
+        if self._own_session:
+            _quiet(self.session.close)
+
+    # -- process entry point ------------------------------------------------------------
+    @classmethod
+    def main(cls, cfg_cls: type[ServiceConfig], argv: Sequence[str] | None = None) -> int:
+        """``python -m services.<name>``: parse args, run until done or signalled."""
+        args = service_argparser(cls.SERVICE).parse_args(argv)
+        logging.basicConfig(
+            level=args.log_level.upper(),
+            format=f"%(asctime)s {cls.SERVICE} %(levelname)s %(message)s",
+        )
+        try:
+            cfg = load_service_config(cfg_cls, args)
+        except config_mod.ConfigError as exc:
+            print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
+            return 2
+        stop = threading.Event()
+
+        def on_signal(signum: int, _frame: Any) -> None:
+            stop.set()
+
+        signal.signal(signal.SIGTERM, on_signal)
+        signal.signal(signal.SIGINT, on_signal)
+        try:
+            node = cls(cfg)  # type: ignore[call-arg]
+        except Exception as exc:
+            print(f"{cls.SERVICE}: cannot start: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 1
+        thread = node.start()
+        # The main thread stays in Python so that signal handlers run promptly.
+        while thread.is_alive() and not stop.is_set():
+            stop.wait(0.05)
+        node.stop()
+        thread.join(1.5)
+        if thread.is_alive():
+            print(f"{cls.SERVICE}: loop did not stop within 1.5 s", file=sys.stderr)
+            return 1
+        return node.exit_code
+
+
+def service_argparser(service: str) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"python -m services.{service}")
+    parser.add_argument("--config", help="TOML config file")
+    parser.add_argument("--robot", help="robot id (key namespace tele/{robot})")
+    parser.add_argument("--mode", choices=["lockstep", "realtime"], help="timing.mode")
+    parser.add_argument("--connect", action="append", help="zenoh endpoint to connect to")
+    parser.add_argument("--listen", action="append", help="zenoh endpoint to listen on")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="config override"
+    )
+    parser.add_argument("--log-level", default="info")
+    return parser
+
+
+def load_service_config(cfg_cls: type[ServiceConfig], args: argparse.Namespace) -> Any:
+    overrides = list(args.set)
+    if args.robot:
+        overrides.append(f"robot={json.dumps(args.robot)}")
+    if args.mode:
+        overrides.append(f"timing.mode={json.dumps(args.mode)}")
+    if args.connect:
+        overrides.append(f"zenoh.connect={json.dumps(args.connect)}")
+    if args.listen:
+        overrides.append(f"zenoh.listen={json.dumps(args.listen)}")
+    return config_mod.load(cfg_cls, args.config, overrides)
+
+
+def control(
+    session: zenoh.Session, keys: Keys, service: str, op: str, timeout: float = 2.0, **args: Any
+) -> dict:
+    """Send a control request to a service's queryable; returns its reply (or an error map)."""
+    payload = msgpack.packb({"op": op, "args": _plain(args)}, use_bin_type=True)
+    for reply in session.get(keys.ctl(service), payload=payload, timeout=timeout):
+        if reply.ok is not None:
+            try:
+                return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
+            except Exception as exc:
+                return {"ok": False, "error": f"bad reply: {exc}"}
+        return {"ok": False, "error": str(reply.err.payload.to_string())}
+    return {"ok": False, "error": f"no reply from {service} within {timeout} s"}
+
+
+def alive_services(session: zenoh.Session, keys: Keys, timeout: float = 1.0) -> set[str]:
+    """Services whose liveliness token is present now."""
+    out = set()
+    for reply in session.liveliness().get(keys.alive("*"), timeout=timeout):
+        if reply.ok is not None:
+            out.add(keys.service_of(str(reply.ok.key_expr)))
+    return out
+
+
+class LivelinessWatch:
+    """Tracks which services are alive, from liveliness put/delete samples."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
+        self._keys = keys
+        self._sub = session.liveliness().declare_subscriber(
+            keys.alive("*"), zenoh.handlers.FifoChannel(256), history=True
+        )
+        self.alive: set[str] = set()
+
+    def update(self) -> set[str]:
+        while (sample := self._sub.try_recv()) is not None:
+            name = self._keys.service_of(str(sample.key_expr))
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(name)
+            else:
+                self.alive.discard(name)
+        return self.alive
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()
+
+
+class Subscription(Generic[M]):
+    """A plain subscription for tools outside a Node (launcher, recorder, tests)."""
+
+    def __init__(
+        self, session: zenoh.Session, key: str, cls: type[M] | None = None, capacity: int = 4096
+    ) -> None:
+        self.cls = cls
+        self._sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+        self.rejected = 0
+
+    def drain_raw(self) -> list[tuple[str, bytes]]:
+        out = []
+        while (sample := self._sub.try_recv()) is not None:
+            out.append((str(sample.key_expr), sample.payload.to_bytes()))
+        return out
+
+    def drain(self) -> list[M]:
+        out = []
+        for _key, payload in self.drain_raw():
+            if not payload:
+                continue
+            try:
+                out.append(self.cls.from_bytes(payload))  # type: ignore[union-attr]
+            except DecodeError:
+                self.rejected += 1
+        return out
+
+    def recv_raw(self) -> tuple[str, bytes]:
+        sample = self._sub.recv()
+        return str(sample.key_expr), sample.payload.to_bytes()
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()
+
+
+def declare_publisher(session: zenoh.Session, key: str, qos: QoS = "control") -> Publisher:
+    """A publisher for tools outside a Node."""
+    return Publisher(session, key, qos)
+
+
+def _plain(value: Any) -> Any:
+    """Payload values as msgpack-able plain data (numpy scalars/arrays become lists/floats)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _quiet(fn: Callable[[], Any]) -> None:
+    try:
+        fn()
+    except Exception as exc:
+        log.debug("teardown: %s", exc)

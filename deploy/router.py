@@ -1,0 +1,42 @@
+"""A Zenoh router in a Python process (no zenohd on PyPI): `python -m deploy.router`."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="telelocomotion router", description=__doc__)
+    parser.add_argument(
+        "--listen",
+        action="append",
+        help=f"endpoint to listen on (repeatable; default {DEFAULT_LISTEN}; "
+        "use tcp/0.0.0.0:7447 across hosts)",
+    )
+    args = parser.parse_args(argv)
+    from common.node import open_router
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    listen = args.listen or [DEFAULT_LISTEN]
+    try:
+        session = open_router(listen)
+    except Exception as exc:
+        print(f"router: cannot listen on {listen}: {exc}", file=sys.stderr)
+        return 1
+    print(f"router: listening on {', '.join(listen)}", flush=True)
+    with session:
+        while not stop.wait(0.1):
+            pass
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,51 @@
+"""Shared fixtures: a real Zenoh router on a free loopback port, and configs that use it."""
+
+from __future__ import annotations
+
+import os
+import socket
+from collections.abc import Iterator
+
+import pytest
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def router_endpoint() -> Iterator[str]:
+    """A Zenoh router in this process; yields its endpoint (tcp/127.0.0.1:PORT)."""
+    from common.node import open_router
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = open_router([endpoint])
+    try:
+        yield endpoint
+    finally:
+        router.close()
+
+
+@pytest.fixture
+def zenoh_cfg(router_endpoint: str):
+    """A ZenohConfig for a peer of the test router (connects to it, listens on its own port)."""
+    from common.config import ZenohConfig
+
+    return ZenohConfig(connect=[router_endpoint], listen=["tcp/127.0.0.1:0"])
+
+
+@pytest.fixture
+def make_cfg(zenoh_cfg):
+    """make_cfg(ConfigClass, **overrides) -> a config wired to the test router."""
+    import dataclasses
+
+    def make(cls, **fields):
+        cfg = cls(**fields)
+        return dataclasses.replace(cfg, zenoh=dataclasses.replace(zenoh_cfg))
+
+    return make

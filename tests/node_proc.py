@@ -1,0 +1,35 @@
+"""A minimal node run as a subprocess by the node tests: echoes Events as Health-visible counts."""
+
+from __future__ import annotations
+
+import sys
+
+from common.config import ServiceConfig
+from common.messages import Event
+from common.node import Node
+
+
+class EchoNode(Node):
+    SERVICE = "echo"
+
+    def __init__(self, cfg: ServiceConfig, session=None) -> None:
+        super().__init__(self.SERVICE, cfg, session=session)
+        self.events_in = self.fifo_input(self.keys.events, Event)
+
+    def loop(self) -> None:
+        self.set_state("active")
+        while not self.stopping.is_set():
+            for ev in self.events_in.drain():
+                if ev.kind == "info" and ev.payload.get("ping"):
+                    self.event("info", pong=ev.payload["ping"])
+            self.process_control()
+            self.stopping.wait(0.005)
+
+    def handle_control(self, op: str, args: dict) -> dict:
+        if op == "add":
+            return {"sum": args["a"] + args["b"]}
+        return super().handle_control(op, args)
+
+
+if __name__ == "__main__":
+    sys.exit(EchoNode.main(ServiceConfig))

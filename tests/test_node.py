@@ -1,0 +1,351 @@
+"""The Zenoh runtime against a real router on loopback."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from common.config import ServiceConfig
+from common.messages import (
+    MESSAGE_TYPES,
+    ControllerStatus,
+    Event,
+    Health,
+    HumanState,
+    Message,
+    RobotState,
+)
+from common.node import (
+    LivelinessWatch,
+    LockstepTimeout,
+    Node,
+    Pacer,
+    Subscription,
+    alive_services,
+    control,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def sample(cls: type[Message], rng: np.random.Generator, tick: int = 7) -> Message:
+    """A message of ``cls`` with every array filled with random numbers."""
+    import dataclasses
+
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        shape = f.metadata.get("shape")
+        if shape is None:
+            continue
+        if f.metadata["dtype"].kind == "b":
+            kwargs[f.name] = rng.random(shape) > 0.5
+        else:
+            kwargs[f.name] = rng.normal(size=shape)
+    if cls is Event:
+        kwargs.update(kind="touchdown", source="test", payload={"side": 1, "x": 0.25})
+    if cls is Health:
+        kwargs.update(service="sim", state="active", counters={"received": 3})
+    if cls is ControllerStatus:
+        kwargs.update(state="walk", qp_iterations=9)
+    return cls(seq=3, tick=tick, t=tick * 1e-3, **kwargs)
+
+
+class Plain(Node):
+    SERVICE = "plain"
+
+    def __init__(self, name: str, cfg: ServiceConfig) -> None:
+        super().__init__(name, cfg)
+
+
+def wait_until(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(period)
+    return pred()
+
+
+def test_two_nodes_exchange_every_message_type(make_cfg) -> None:
+    rng = np.random.default_rng(1)
+    a = Plain("a", make_cfg(ServiceConfig))
+    b = Plain("b", make_cfg(ServiceConfig))
+    try:
+        inputs = {}
+        pubs = {}
+        for cls in MESSAGE_TYPES:
+            key = f"{a.keys.ns}/test/{cls.KIND}"
+            inputs[cls] = b.fifo_input(key, cls)
+            pubs[cls] = a.publisher(key, qos="event")
+        for cls in MESSAGE_TYPES:
+            msg = sample(cls, rng)
+            got: list[Message] = []
+
+            def arrived(cls=cls, msg=msg, got=got) -> bool:
+                pubs[cls].put(msg)
+                time.sleep(0.02)
+                got.extend(inputs[cls].drain())
+                return bool(got)
+
+            assert wait_until(arrived, timeout=5.0), f"{cls.KIND} never arrived"
+            assert got[0] == msg, cls.KIND
+            assert isinstance(got[0], cls)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_bad_payload_is_counted_not_raised(make_cfg) -> None:
+    a = Plain("a", make_cfg(ServiceConfig))
+    b = Plain("b", make_cfg(ServiceConfig))
+    try:
+        key = f"{a.keys.ns}/test/raw"
+        inp = b.latest_input(key, RobotState)
+        pub = a.publisher(key, qos="event")
+        good = RobotState(tick=1)
+
+        def good_arrives() -> bool:
+            pub.put(good)
+            return inp.wait(0.05) is not None
+
+        assert wait_until(good_arrives)
+        time.sleep(0.1)
+        inp.poll()
+        # A ring of one keeps only the newest sample: send the bad ones one at a time.
+        for n, bad in enumerate((b"\x93\x01\x02", HumanState().to_bytes(), b"\xc1"), 1):
+            pub.put_bytes(bad)
+            assert wait_until(lambda n=n: inp.poll() is None and inp.rejected >= n)
+        assert b.counters["rejected"] == 3
+        assert inp.latest == good
+    finally:
+        a.close()
+        b.close()
+
+
+def test_control_queryable(make_cfg) -> None:
+    from tests.node_proc import EchoNode
+
+    node = EchoNode(make_cfg(ServiceConfig))
+    node.start()
+    client = Plain("client", make_cfg(ServiceConfig))
+    try:
+        assert wait_until(lambda: "echo" in alive_services(client.session, client.keys, 0.5))
+        reply = control(client.session, client.keys, "echo", "add", a=2, b=3)
+        assert reply == {"ok": True, "sum": 5}
+        bad = control(client.session, client.keys, "echo", "explode")
+        assert bad["ok"] is False and "unknown op" in bad["error"]
+        status = control(client.session, client.keys, "echo", "status")
+        assert status["ok"] and status["health"]["service"] == "echo"
+    finally:
+        node.stop()
+        assert node.join(2.0)
+        client.close()
+
+
+def _spawn(endpoint: str, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen(
+        [sys.executable, "-m", "tests.node_proc", "--connect", endpoint, *extra],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+
+
+def test_subprocess_node_exits_cleanly_on_sigterm(make_cfg, router_endpoint) -> None:
+    watcher = Plain("watcher", make_cfg(ServiceConfig))
+    watch = LivelinessWatch(watcher.session, watcher.keys)
+    proc = _spawn(router_endpoint)
+    try:
+        assert wait_until(lambda: "echo" in watch.update(), timeout=10.0), proc.stderr
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=5.0)
+        elapsed = time.monotonic() - t0
+        assert code == 0, proc.stderr.read().decode()
+        assert elapsed < 2.0, f"took {elapsed:.2f} s to exit"
+        assert wait_until(lambda: "echo" not in watch.update(), timeout=2.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        watch.undeclare()
+        watcher.close()
+
+
+def test_killed_node_liveliness_disappears_within_1s(make_cfg, router_endpoint) -> None:
+    watcher = Plain("watcher", make_cfg(ServiceConfig))
+    watch = LivelinessWatch(watcher.session, watcher.keys)
+    proc = _spawn(router_endpoint)
+    try:
+        assert wait_until(lambda: "echo" in watch.update(), timeout=10.0)
+        proc.kill()
+        t0 = time.monotonic()
+        assert wait_until(lambda: "echo" not in watch.update(), timeout=1.0, period=0.005)
+        print(f"token gone {1e3 * (time.monotonic() - t0):.1f} ms after SIGKILL")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        watch.undeclare()
+        watcher.close()
+
+
+def test_in_process_node_leaves_no_thread(make_cfg) -> None:
+    from tests.node_proc import EchoNode
+
+    before = set(threading.enumerate())
+    node = EchoNode(make_cfg(ServiceConfig))
+    node.start()
+    time.sleep(0.1)
+    node.stop()
+    assert node.join(2.0)
+    node._service_thread.join(2.0)
+    left = [t for t in threading.enumerate() if t not in before]
+    assert left == [], left
+
+
+class Pinger(Node):
+    """Publishes tick k, waits for the pong of tick k, 10 000 times."""
+
+    def __init__(self, cfg: ServiceConfig, n: int) -> None:
+        super().__init__("pinger", cfg)
+        self.n = n
+        self.out = self.publisher(f"{self.keys.ns}/test/ping")
+        self.back = self.lockstep_input(f"{self.keys.ns}/test/pong", RobotState)
+        self.got: list[int] = []
+
+    def loop(self) -> None:
+        for k in range(self.n):
+            self.out.put(RobotState(seq=self.out.next_seq(), tick=k))
+            msg = self.back.wait_for(k)
+            self.got.append(msg.tick)
+        self.stopping.set()
+
+
+class Ponger(Node):
+    def __init__(self, cfg: ServiceConfig, n: int) -> None:
+        super().__init__("ponger", cfg)
+        self.n = n
+        self.inp = self.lockstep_input(f"{self.keys.ns}/test/ping", RobotState)
+        self.out = self.publisher(f"{self.keys.ns}/test/pong")
+
+    def loop(self) -> None:
+        for k in range(self.n):
+            msg = self.inp.wait_for(k)
+            self.out.put(RobotState(seq=self.out.next_seq(), tick=msg.tick, qpos=msg.qpos))
+
+
+def test_lockstep_delivers_10000_ticks_in_order(make_cfg) -> None:
+    n = 10_000
+    ponger = Ponger(make_cfg(ServiceConfig), n)
+    pinger = Pinger(make_cfg(ServiceConfig), n)
+    # Let discovery finish before the first tick: lockstep assumes a connected graph.
+    watch = LivelinessWatch(pinger.session, pinger.keys)
+    assert wait_until(lambda: {"pinger", "ponger"} <= watch.update())
+    watch.undeclare()
+    time.sleep(0.3)
+    t0 = time.monotonic()
+    ponger.start()
+    pinger.start()
+    assert pinger.join(60.0), "pinger hung"
+    ponger.stop()
+    assert ponger.join(5.0)
+    elapsed = time.monotonic() - t0
+    assert pinger.exit_code == 0 and ponger.exit_code == 0
+    assert pinger.got == list(range(n))
+    print(f"{n} lockstep round trips in {elapsed:.2f} s ({1e6 * elapsed / n:.0f} us each)")
+
+
+def test_lockstep_reorders_and_drops_old(make_cfg) -> None:
+    node = Plain("solo", make_cfg(ServiceConfig))
+    try:
+        key = f"{node.keys.ns}/test/self"
+        inp = node.lockstep_input(key, RobotState)
+        pub = node.publisher(key)
+        for k in (5, 3, 4, 1):
+            pub.put(RobotState(tick=k))
+        assert inp.wait_for(-1) is None
+        assert [inp.wait_for(k, timeout=2.0).tick for k in (3, 4, 5)] == [3, 4, 5]
+        pub.put(RobotState(tick=6))
+        assert inp.wait_for(6, timeout=2.0).tick == 6
+        assert node.counters["stale"] == 1  # tick 1 arrived after tick 3 was wanted
+    finally:
+        node.close()
+
+
+def test_lockstep_missing_input_is_a_fault_not_a_hang(make_cfg) -> None:
+    node = Plain("waiter", make_cfg(ServiceConfig))
+    observer = Plain("observer", make_cfg(ServiceConfig))
+    try:
+        events = Subscription(observer.session, observer.keys.events, Event)
+        time.sleep(0.3)
+        inp = node.lockstep_input(f"{node.keys.ns}/test/never", RobotState)
+        t0 = time.monotonic()
+        with pytest.raises(LockstepTimeout):
+            inp.wait_for(0, timeout=0.2)
+        elapsed = time.monotonic() - t0
+        assert 0.19 <= elapsed < 1.0
+        assert node.state == "faulted"
+        assert wait_until(lambda: any(e.kind == "fault" for e in events.drain()), timeout=2.0)
+    finally:
+        node.close()
+        observer.close()
+
+
+def test_stop_wakes_a_blocked_lockstep_wait(make_cfg) -> None:
+    class Blocked(Node):
+        def __init__(self, cfg):
+            super().__init__("blocked", cfg)
+            self.inp = self.lockstep_input(f"{self.keys.ns}/test/nothing", RobotState)
+
+        def loop(self) -> None:
+            self.inp.wait_for(0, timeout=30.0)
+
+    node = Blocked(make_cfg(ServiceConfig))
+    node.start()
+    time.sleep(0.1)
+    t0 = time.monotonic()
+    node.stop()
+    assert node.join(2.0)
+    assert time.monotonic() - t0 < 0.5
+    assert node.exit_code == 0
+
+
+def test_health_is_published(make_cfg) -> None:
+    from tests.node_proc import EchoNode
+
+    node = EchoNode(make_cfg(ServiceConfig))
+    observer = Plain("observer", make_cfg(ServiceConfig))
+    health = Subscription(observer.session, observer.keys.health("echo"), Health)
+    node.start()
+    try:
+        for _ in range(50):
+            node.record_tick(1e-4)
+        got: list[Health] = []
+        assert wait_until(lambda: got.extend(health.drain()) or len(got) >= 3, timeout=3.0)
+        assert got[-1].service == "echo" and got[-1].state == "active"
+        assert got[-1].tick_p50_us == pytest.approx(100.0)
+    finally:
+        node.stop()
+        node.join(2.0)
+        observer.close()
+
+
+def test_pacer_counts_overruns() -> None:
+    pacer = Pacer(0.002)
+    t0 = time.monotonic()
+    for _ in range(10):
+        pacer.wait()
+    assert 0.015 < time.monotonic() - t0 < 0.1
+    time.sleep(0.02)
+    missed = pacer.wait()
+    assert missed >= 5 and pacer.overruns == missed
