@@ -61,6 +61,9 @@ class TimingConfig:
     lockstep_timeout_s: float = 2.0  # a missing input past this is a fault
     stale_s: float = 0.05  # realtime: an input older than this is stale
     health_hz: float = 10.0
+    # Clock sources (sim, pilot) hold their first tick until a `start` control request,
+    # so that every peer link exists before tick 0 (the launcher sends it).
+    wait_for_start: bool = False
 
 
 @dataclass

@@ -115,6 +115,28 @@ class Message:
         return msgpack.packb(out, use_bin_type=True)
 
     @classmethod
+    def _plan(cls) -> tuple[tuple[str, str, Any], ...]:
+        """Per-field decode steps, computed once per class."""
+        plan = cls.__dict__.get("_PLAN_CACHE")
+        if plan is None:
+            steps = []
+            for name, typ, meta in cls._spec():
+                if "shape" in meta:
+                    dtype = meta["dtype"]
+                    nbytes = math.prod(meta["shape"]) * dtype.itemsize
+                    check = meta["finite"] and dtype.kind == "f"
+                    steps.append((name, "array", (meta["shape"], dtype, nbytes, check)))
+                else:
+                    type_name = typ if isinstance(typ, str) else typ.__name__
+                    type_name = type_name.split("[")[0]
+                    if type_name not in _SCALAR_TYPES:
+                        raise TypeError(f"{cls.__name__}.{name}: unsupported type {type_name}")
+                    steps.append((name, type_name, _SCALAR_TYPES[type_name]))
+            plan = tuple(steps)
+            cls._PLAN_CACHE = plan
+        return plan
+
+    @classmethod
     def from_bytes(cls, payload: bytes | bytearray | memoryview) -> Self:
         try:
             raw = msgpack.unpackb(payload, raw=False, strict_map_key=True)
@@ -127,14 +149,30 @@ class Message:
             raise DecodeError(f"{cls.KIND}: schema version {version!r}, expected {SCHEMA_VERSION}")
         if raw.get("k") != cls.KIND:
             raise DecodeError(f"{cls.KIND}: message kind {raw.get('k')!r}")
-        kwargs: dict[str, Any] = {}
-        for name, typ, meta in cls._spec():
-            if name not in raw:
-                raise DecodeError(f"{cls.KIND}: missing field {name!r}")
-            kwargs[name] = _decode_field(cls.KIND, name, typ, meta, raw[name])
         obj = cls.__new__(cls)
-        for name, value in kwargs.items():
-            object.__setattr__(obj, name, value)
+        setattr_ = object.__setattr__
+        kind = cls.KIND
+        for name, how, arg in cls._plan():
+            try:
+                value = raw[name]
+            except KeyError:
+                raise DecodeError(f"{kind}: missing field {name!r}") from None
+            if how == "array":
+                shape, dtype, nbytes, check = arg
+                if type(value) is not bytes:
+                    raise DecodeError(
+                        f"{kind}.{name}: expected array bytes, got {type(value).__name__}"
+                    )
+                if len(value) != nbytes:
+                    raise DecodeError(
+                        f"{kind}.{name}: {len(value)} bytes, expected {nbytes} for {shape}"
+                    )
+                arr = np.frombuffer(value, dtype=dtype).reshape(shape)
+                if check and not np.isfinite(arr).all():
+                    raise DecodeError(f"{kind}.{name}: non-finite value")
+                setattr_(obj, name, arr)
+            else:
+                setattr_(obj, name, _check_scalar(kind, name, how, arg, value))
         return obj
 
     # -- comparison (arrays compare element-wise, NaN never appears) -----------------
@@ -165,26 +203,7 @@ _SCALAR_TYPES: dict[str, tuple[type, ...]] = {
 }
 
 
-def _decode_field(kind: str, name: str, typ: Any, meta: dict, value: Any) -> Any:
-    if "shape" in meta:
-        dtype: np.dtype = meta["dtype"]
-        if not isinstance(value, bytes):
-            raise DecodeError(f"{kind}.{name}: expected array bytes, got {type(value).__name__}")
-        shape = meta["shape"]
-        n = math.prod(shape)
-        if len(value) != n * dtype.itemsize:
-            raise DecodeError(
-                f"{kind}.{name}: {len(value)} bytes, expected {n * dtype.itemsize} for {shape}"
-            )
-        arr = np.frombuffer(value, dtype=dtype).reshape(shape)
-        if meta["finite"] and dtype.kind == "f" and not np.isfinite(arr).all():
-            raise DecodeError(f"{kind}.{name}: non-finite value")
-        return arr
-    type_name = typ if isinstance(typ, str) else getattr(typ, "__name__", str(typ))
-    type_name = type_name.split("[")[0]
-    allowed = _SCALAR_TYPES.get(type_name)
-    if allowed is None:
-        raise DecodeError(f"{kind}.{name}: unsupported field type {type_name}")
+def _check_scalar(kind: str, name: str, type_name: str, allowed: tuple, value: Any) -> Any:
     if type_name != "bool" and isinstance(value, bool):
         raise DecodeError(f"{kind}.{name}: expected {type_name}, got bool")
     if not isinstance(value, allowed):
@@ -193,7 +212,7 @@ def _decode_field(kind: str, name: str, typ: Any, meta: dict, value: Any) -> Any
         value = float(value)
         if not math.isfinite(value):
             raise DecodeError(f"{kind}.{name}: non-finite value")
-    if type_name == "dict":
+    elif type_name == "dict":
         _check_payload(kind, name, value)
     return value
 

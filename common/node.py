@@ -384,6 +384,7 @@ class Node:
         self.cfg = cfg
         self.keys = Keys(cfg.robot)
         self.stopping = threading.Event()
+        self.started = threading.Event()
         self.counters = Counters()
         self.last_reject = ""
         self.state = "starting"
@@ -446,6 +447,16 @@ class Node:
     def on_stop(self) -> None:
         """Called on the loop thread after ``loop()`` returns, before undeclaring."""
 
+    def wait_for_start(self) -> bool:
+        """Hold a clock source until `start` (when timing.wait_for_start); False if stopped."""
+        if not self.cfg.timing.wait_for_start:
+            self.started.set()
+        while not self.started.is_set():
+            if self.stopping.wait(0.005):
+                return False
+            self.process_control()
+        return not self.stopping.is_set()
+
     def count(self, name: str, n: int = 1) -> None:
         self.counters.add(name, n)
 
@@ -497,6 +508,9 @@ class Node:
                 raise ValueError("'args' must be a map")
             if req["op"] == "status":
                 return {"ok": True, "health": to_jsonable(self.health_message())}
+            if req["op"] == "start":
+                self.started.set()
+                return {"ok": True, "started": True}
             result = self.handle_control(req["op"], args)
             return {"ok": True, **(result or {})}
         except Exception as exc:
