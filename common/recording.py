@@ -1,0 +1,92 @@
+"""The recording format: MCAP with JSON messages and JSON schemas (Foxglove-friendly).
+
+Written by services/recorder, read by the report, the video renderer and tests.
+Reading tolerates a truncated file (a killed recorder): everything up to the last
+complete chunk is returned.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from common.messages import BY_KIND, Message
+
+SCHEMA_ENCODING = "jsonschema"
+MESSAGE_ENCODING = "json"
+
+_SCALAR_SCHEMA = {
+    "int": {"type": "integer"},
+    "float": {"type": "number"},
+    "bool": {"type": "boolean"},
+    "str": {"type": "string"},
+    "dict": {"type": "object"},
+}
+
+
+def json_schema(cls: type[Message]) -> dict[str, Any]:
+    props: dict[str, Any] = {"k": {"type": "string", "const": cls.KIND}}
+    for f in dataclasses.fields(cls):
+        shape = f.metadata.get("shape")
+        if shape is None:
+            props[f.name] = _SCALAR_SCHEMA[str(f.type).split("[")[0]]
+            continue
+        item: dict[str, Any] = {"type": "boolean" if f.metadata["dtype"].kind == "b" else "number"}
+        for n in reversed(shape):
+            item = {"type": "array", "items": item, "minItems": n, "maxItems": n}
+        props[f.name] = item
+    return {
+        "title": cls.KIND,
+        "type": "object",
+        "properties": props,
+        "required": sorted(props),
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class Record:
+    topic: str
+    kind: str
+    log_time_ns: int
+    data: dict[str, Any]
+
+
+def read_records(path: str | Path) -> Iterator[Record]:
+    """Every message in an MCAP recording, in file order; stops quietly at a truncated end."""
+    from mcap.stream_reader import StreamReader
+
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    with open(path, "rb") as fh:
+        reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
+        records = reader.records
+        while True:
+            try:
+                rec = next(records)
+            except StopIteration:
+                return
+            except Exception:  # a truncated chunk or record at the end of a killed recording
+                return
+            name = type(rec).__name__
+            if name == "Schema":
+                schemas[rec.id] = rec.name
+            elif name == "Channel":
+                channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+            elif name == "Message":
+                topic, kind = channels.get(rec.channel_id, ("", ""))
+                try:
+                    data = json.loads(rec.data)
+                except ValueError:
+                    continue
+                yield Record(topic, kind, rec.log_time, data)
+
+
+def load_by_kind(path: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """Messages grouped by kind (HumanState, RobotState, ...), each a JSON dict."""
+    out: dict[str, list[dict[str, Any]]] = {kind: [] for kind in BY_KIND}
+    for rec in read_records(path):
+        out.setdefault(rec.kind, []).append(rec.data)
+    return out

@@ -1,0 +1,118 @@
+"""Recorder: MCAP with JSON schemas, decimation, and a readable file after SIGKILL."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from common.config import ServiceConfig
+from common.messages import Event, RobotState
+from common.node import LivelinessWatch, Node, declare_publisher
+from common.recording import load_by_kind, read_records
+from services.recorder.config import RecorderConfig, RecorderTable
+from services.recorder.node import RecorderNode
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _wait(pred, timeout=10.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def test_records_json_with_schemas_and_decimates(make_cfg, tmp_path) -> None:
+    path = tmp_path / "s.mcap"
+    cfg = make_cfg(RecorderConfig)
+    cfg = dataclasses.replace(cfg, recorder=RecorderTable(path=str(path), decimate=4))
+    rec = RecorderNode(cfg)
+    rec.start()
+    src = Node("src", make_cfg(ServiceConfig))
+    try:
+        watch = LivelinessWatch(src.session, src.keys)
+        assert _wait(lambda: "recorder" in watch.update())
+        watch.undeclare()
+        time.sleep(0.5)
+        state_pub = declare_publisher(src.session, src.keys.robot_state, "event")
+        for k in range(100):
+            state_pub.put(RobotState(tick=k, t=k * 1e-3, qpos=np.full(17, k * 0.01)))
+        src.event("touchdown", tick=42, side=1)
+        state_pub.put_bytes(b"garbage")
+        time.sleep(0.5)
+    finally:
+        rec.stop()
+        assert rec.join(5.0)
+        src.close()
+    by_kind = load_by_kind(path)
+    ticks = [m["tick"] for m in by_kind["RobotState"]]
+    assert ticks == list(range(0, 100, 4))
+    assert by_kind["RobotState"][1]["qpos"][0] == 0.04
+    assert any(e["kind"] == "touchdown" and e["payload"]["side"] == 1 for e in by_kind["Event"])
+    assert rec.counters["rejected"] == 1
+    from mcap.reader import make_reader
+
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        schemas = {s.name: json.loads(s.data) for s in summary.schemas.values()}
+        assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
+        assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+    schema = schemas["RobotState"]
+    sample = by_kind["RobotState"][0]
+    assert set(schema["required"]) == set(sample)
+    assert schema["properties"]["qpos"]["minItems"] == 17
+
+
+def test_killed_recorder_leaves_a_readable_file(router_endpoint, tmp_path, make_cfg) -> None:
+    path = tmp_path / "killed.mcap"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "services.recorder",
+            "--connect",
+            router_endpoint,
+            "--set",
+            f'recorder.path="{path}"',
+            "--set",
+            "recorder.decimate=1",
+            "--set",
+            "recorder.chunk_kib=16",
+        ],
+        cwd=ROOT,
+        env=env,
+    )
+    src = Node("src", make_cfg(ServiceConfig))
+    try:
+        watch = LivelinessWatch(src.session, src.keys)
+        assert _wait(lambda: "recorder" in watch.update(), 15.0)
+        watch.undeclare()
+        time.sleep(0.5)
+        pub = declare_publisher(src.session, src.keys.events, "event")
+        for k in range(3000):
+            pub.put(Event(tick=k, kind="info", payload={"k": k, "pad": "x" * 50}))
+            if k % 100 == 0:
+                time.sleep(0.01)
+        time.sleep(1.0)
+        proc.kill()
+        proc.wait(5)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        src.close()
+    got = [
+        r.data["tick"] for r in read_records(path) if r.kind == "Event" and r.data["kind"] == "info"
+    ]
+    assert len(got) > 1000, len(got)  # everything up to the last complete chunk
+    assert got == sorted(got)
