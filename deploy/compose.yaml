@@ -1,0 +1,76 @@
+# The composition root. One service per container; the launcher (`telelocomotion run|up`)
+# reads this same file and runs each `command:` as a local process, so the file is
+# exercised on machines without Docker. ${VAR:-default} is interpolated as Compose does.
+#
+#   docker compose -f deploy/compose.yaml --profile pilot up      # whole stack, virtual pilot
+#   docker compose -f deploy/compose.yaml up                      # with a real cRIO
+name: telelocomotion
+
+x-service: &service
+  image: telelocomotion:latest
+  build:
+    context: ..
+    dockerfile: deploy/Dockerfile
+  network_mode: host
+  restart: "no"
+  stop_grace_period: 5s
+  environment:
+    OMP_NUM_THREADS: "1"
+
+services:
+  router:
+    <<: *service
+    command: python -m deploy.router --listen ${TL_ROUTER_LISTEN:-tcp/127.0.0.1:7447}
+
+  recorder:
+    <<: *service
+    depends_on: [router]
+    volumes: ["../runs:/app/runs"]
+    command: >-
+      python -m services.recorder --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
+      --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set recorder.path="${TL_OUT:-runs/latest}/session.mcap"
+
+  sim:
+    <<: *service
+    depends_on: [router]
+    command: >-
+      python -m services.sim --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
+      --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.wait_for_start=${TL_WAIT_FOR_START:-false}
+
+  controller:
+    <<: *service
+    depends_on: [router]
+    command: >-
+      python -m services.controller --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
+      --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+
+  reference:
+    <<: *service
+    depends_on: [router]
+    command: >-
+      python -m services.reference --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
+      --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+
+  hmi_gateway:
+    <<: *service
+    depends_on: [router]
+    command: >-
+      python -m services.hmi_gateway --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
+      --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set gateway.port=${TL_HMI_PORT:-54003}
+      --set gateway.bind="${TL_HMI_BIND:-0.0.0.0}"
+      --set 'gateway.crio_allow=["${TL_CRIO_ADDR:-127.0.0.1}"]'
+
+  pilot:
+    <<: *service
+    profiles: [pilot]
+    depends_on: [router, hmi_gateway]
+    command: >-
+      python -m services.pilot --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
+      --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set pilot.scenario="${TL_SCENARIO:-velocity-tracking}"
+      --set pilot.gateway_port=${TL_HMI_PORT:-54003}
+      --set pilot.gateway_host="${TL_HMI_HOST:-127.0.0.1}"
+      --set timing.wait_for_start=${TL_WAIT_FOR_START:-false}
