@@ -59,9 +59,9 @@ services:
     command: >-
       python -m services.hmi_gateway --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
-      --set gateway.port=${TL_HMI_PORT:-54003}
-      --set gateway.bind="${TL_HMI_BIND:-0.0.0.0}"
-      --set 'gateway.crio_allow=["${TL_CRIO_ADDR:-127.0.0.1}"]'
+      --set udp.bind_port=${TL_HMI_PORT:-54003}
+      --set udp.bind_host="${TL_HMI_BIND:-0.0.0.0}"
+      --set 'udp.allow=["${TL_CRIO_ADDR:-127.0.0.1}"]'
 
   pilot:
     <<: *service
