@@ -1,0 +1,52 @@
+"""Simulator configuration (issue 4). Loaded with ``common.config.load(SimConfig, ...)``.
+
+Numbers and why they are what they are: docs/robot.md (fall detection, damping, pushes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from common.config import ServiceConfig
+
+
+@dataclass
+class FallConfig:
+    """The robot has fallen when any of these holds (latched until a reset)."""
+
+    # Torso origin height [m] below which the robot is down (stand: 0.69 m, hips at 0.47 m).
+    min_torso_height: float = 0.40
+    # Angle between the torso z axis and the world z axis [rad] (~57 deg).
+    max_tilt: float = 1.0
+    # Any geom other than the toe/heel spheres touching the floor (knee, torso, hip...).
+    non_foot_contact: bool = True
+
+
+@dataclass
+class PushConfig:
+    """Defaults of the ``push`` control op: a force on the torso CoM for a duration."""
+
+    force: list[float] = field(default_factory=lambda: [20.0, 0.0, 0.0])  # N, world frame
+    duration: float = 0.1  # s
+    max_force: float = 2000.0  # N; larger requests are refused (a typo, not a push)
+    max_duration: float = 5.0  # s
+
+
+@dataclass
+class SimSettings:
+    keyframe: str = "stand"  # the keyframe of reset (and of the start)
+    max_ticks: int = 0  # run length in ticks; 0 = forever (CLI: --ticks N)
+    # Joint damping [N m s/rad] of the safe state (e-stop, DAMPING command, stale commands),
+    # applied through the motors (tau_m = J_MJ^T (-c qd_j)) and so inside the motor limits.
+    estop_damping: float = 2.0
+    stale_damping: float = 2.0
+    # realtime: the last command is held this long [s], then the motors go to damping.
+    stale_command_s: float = 0.02
+    start_paused: bool = False
+    fall: FallConfig = field(default_factory=FallConfig)
+    push: PushConfig = field(default_factory=PushConfig)
+
+
+@dataclass
+class SimConfig(ServiceConfig):
+    sim: SimSettings = field(default_factory=SimSettings)

@@ -1,0 +1,171 @@
+"""SimNode: the simulator core wired to Zenoh (DESIGN sections 3 and 5).
+
+lockstep: publish RobotState(k), wait MotorCommand(k), step to k + 1. A missing command past
+the lockstep timeout is a fault (reported by the input); the sim then republishes RobotState(k)
+and keeps waiting, so a restarted controller can pick the run up again.
+
+realtime: paced at 1/dt by the wall clock. Each tick publishes RobotState(k), sleeps to the
+period, takes the newest command and steps. The last command is held for
+``sim.stale_command_s`` (20 ms); older than that the motors go to joint damping. A command
+that answers a state older than the last one published is counted ``late``.
+
+ctl ops: reset {keyframe}, pause, resume, push {force, duration, torque}, estop, clear_estop,
+info. Events: fall, push, estop, reset, fault (physics warnings), info (max_ticks reached).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from common.messages import MotorCommand
+from common.node import LockstepTimeout, Node, Pacer
+from services.sim.config import SimConfig
+from services.sim.core import SimCore
+
+
+class SimNode(Node):
+    SERVICE = "sim"
+
+    def __init__(self, cfg: SimConfig, session: Any = None) -> None:
+        self.core = SimCore(cfg)  # before the base: a bad keyframe fails before any Zenoh
+        super().__init__(self.SERVICE, cfg, session=session)
+        self.cfg: SimConfig = cfg
+        self.state_pub = self.publisher(self.keys.robot_state, qos="control")
+        if self.lockstep:
+            self.cmd_in = self.lockstep_input(self.keys.motor_command, MotorCommand)
+        else:
+            self.cmd_in = self.latest_input(self.keys.motor_command, MotorCommand)
+        self.paused = cfg.sim.start_paused
+        self.steps = 0  # physics steps taken by this node (sim.max_ticks counts these)
+        self._last_cmd: MotorCommand | None = None
+
+    # -- loop -------------------------------------------------------------------------
+    def loop(self) -> None:
+        self.set_state("active")
+        if self.lockstep:
+            self._loop_lockstep()
+        else:
+            self._loop_realtime()
+
+    def _done(self) -> bool:
+        n = self.cfg.sim.max_ticks
+        if n > 0 and self.steps >= n:
+            self.event(
+                "info",
+                tick=self.core.tick,
+                t=self.core.tick * self.core.dt,
+                reason="max_ticks",
+                ticks=self.steps,
+            )
+            return True
+        return False
+
+    def _publish_state(self) -> None:
+        st = self.core.state()
+        self.state_pub.put(st.replace(seq=self.state_pub.next_seq()))
+
+    def _loop_lockstep(self) -> None:
+        clock = time.perf_counter
+        while not self.stopping.is_set():
+            self.process_control()
+            self._publish_events()
+            if self.paused:
+                self.stopping.wait(0.005)
+                continue
+            if self._done():
+                return
+            tick = self.core.tick
+            self._publish_state()
+            try:
+                cmd = self.cmd_in.wait_for(tick)
+            except LockstepTimeout:
+                if self.stopping.is_set():
+                    return
+                continue  # already a fault (Event + Health); republish and keep waiting
+            if self.state == "faulted":
+                self.set_state("active")
+                self.event("recovered", tick=tick, key=self.keys.motor_command)
+            t0 = clock()
+            self.core.step(cmd)
+            self.steps += 1
+            self.record_tick(clock() - t0)
+
+    def _loop_realtime(self) -> None:
+        clock = time.perf_counter
+        pacer = Pacer(self.cfg.timing.dt)
+        stale_s = self.cfg.sim.stale_command_s
+        while not self.stopping.is_set():
+            self.process_control()
+            self._publish_events()
+            if self.paused:
+                pacer.wait()
+                continue
+            if self._done():
+                return
+            tick = self.core.tick
+            self._publish_state()
+            pacer.wait()
+            t0 = clock()
+            newest = self.cmd_in.poll()
+            if newest is not None:
+                self._last_cmd = newest
+                if newest.state_tick < tick:
+                    self.count("late")
+            cmd = self._last_cmd
+            if cmd is not None and self.cmd_in.age() > stale_s:
+                cmd = None
+            if cmd is None:
+                self.count("stale_commands")
+                if self.state == "active":
+                    self.set_state("degraded")
+            elif self.state == "degraded":
+                self.set_state("active")
+            self.core.step(cmd)
+            self.steps += 1
+            self.record_tick(clock() - t0)
+            self.counters["overruns"] = pacer.overruns
+
+    def _publish_events(self) -> None:
+        if not self.core.events:
+            return
+        for ev in self.core.pop_events():
+            self.event(ev.kind, tick=ev.tick, t=ev.tick * self.core.dt, **ev.payload)
+
+    # -- control ------------------------------------------------------------------------
+    def handle_control(self, op: str, args: dict) -> dict:
+        core = self.core
+        if op == "reset":
+            core.reset(args.get("keyframe"))
+        elif op == "pause":
+            self.paused = True
+        elif op == "resume":
+            self.paused = False
+        elif op == "push":
+            return {
+                "tick": core.tick,
+                **core.push(args.get("force"), args.get("duration"), args.get("torque")),
+            }
+        elif op == "estop":
+            core.estop()
+        elif op == "clear_estop":
+            core.clear_estop()
+        elif op == "info":
+            pass
+        else:
+            raise ValueError(
+                f"unknown op {op!r}; allowed: status, info, reset, pause, resume, push, estop, "
+                "clear_estop"
+            )
+        self._publish_events()
+        return {
+            "tick": core.tick,
+            "paused": self.paused,
+            "estop": core.estopped,
+            "fallen": core.fallen,
+            "fall_reason": core.fall_reason,
+        }
+
+    def health_message(self):
+        self.counters.update(self.core.counters)
+        return super().health_message()
