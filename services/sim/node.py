@@ -42,6 +42,8 @@ class SimNode(Node):
 
     # -- loop -------------------------------------------------------------------------
     def loop(self) -> None:
+        if not self.wait_for_start():  # the launcher's start gate (timing.wait_for_start)
+            return
         self.set_state("active")
         if self.lockstep:
             self._loop_lockstep()
