@@ -71,6 +71,7 @@ services:
       python -m services.pilot --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
       --set pilot.scenario="${TL_SCENARIO:-velocity-tracking}"
-      --set pilot.gateway_port=${TL_HMI_PORT:-54003}
-      --set pilot.gateway_host="${TL_HMI_HOST:-127.0.0.1}"
+      --set udp.gateway_port=${TL_HMI_PORT:-54003}
+      --set udp.gateway_host="${TL_HMI_HOST:-127.0.0.1}"
+      --set udp.bind_host="${TL_CRIO_ADDR:-127.0.0.1}"
       --set timing.wait_for_start=${TL_WAIT_FOR_START:-false}
