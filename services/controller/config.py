@@ -1,0 +1,128 @@
+"""Controller configuration (issue 5): every gain, weight and limit of the whole-body controller.
+
+Loaded with ``common.config.load(ControllerConfig, ...)``; nothing here reads files or the
+environment. Where a number comes from is written next to it; numbers tuned in simulation
+say so (see docs/controller.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from common.config import ServiceConfig
+
+
+@dataclass
+class TorsoGains:
+    """Eq. 13: task-space PD on q_s = [p, Theta] (CoM position, torso roll-pitch-yaw)."""
+
+    kp_pos: list[float] = field(default_factory=lambda: [120.0, 120.0, 1500.0])  # N/m
+    kd_pos: list[float] = field(default_factory=lambda: [25.0, 25.0, 100.0])  # N s/m
+    kp_rot: list[float] = field(default_factory=lambda: [120.0, 120.0, 40.0])  # N m/rad
+    kd_rot: list[float] = field(default_factory=lambda: [8.0, 8.0, 4.0])  # N m s/rad
+    # Horizontal force feedforward from the Reference (the LIP force); 0 disables it.
+    ff_gain: float = 1.0
+    # Clamp on the CoM position error fed to the PD (a far-off reference never saturates it).
+    max_pos_error: float = 0.15  # m
+    max_rot_error: float = 0.5  # rad
+
+
+@dataclass
+class QPConfig:
+    """Eq. 14: force-distribution QP."""
+
+    solver: Literal["clarabel", "cvxpy"] = "clarabel"
+    w_wrench: float = 100.0  # DESIGN section 7 (Tello lab code)
+    w_du: float = 1.0  # solution filter, DESIGN section 7
+    # Relative weight of each wrench component [Fx, Fy, Fz, Mx, My, Mz] inside w_wrench.
+    axis_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    # In single support a line foot cannot give lateral force and roll moment independently;
+    # these weights say which one wins (tuned in simulation, docs/controller.md).
+    axis_weights_ssp: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    mu: float = 0.8  # friction pyramid (DESIGN: 1.0 in the lab code; MuJoCo floor is 1.0)
+    fz_max: float = 400.0  # N per contact point (bounds the box; ~2.6 m g)
+    # Fraction of the motor torque-speed limit the QP may use (the rest is left for posture PD).
+    motor_limit_fraction: float = 0.9
+    max_iter: int = 50
+    tol: float = 1e-7
+    fail_ticks: int = 10  # reuse the last solution this many ticks, then fault
+
+
+@dataclass
+class SwingConfig:
+    """Eq. 16-18: swing trajectory, inverse kinematics, joint PD."""
+
+    kp: list[float] = field(default_factory=lambda: [60.0, 80.0, 80.0, 80.0, 15.0])  # N m/rad
+    kd: list[float] = field(default_factory=lambda: [1.5, 2.0, 2.0, 2.0, 0.4])  # N m s/rad
+    gravity_compensation: bool = True
+    ik_iterations: int = 2  # damped least squares iterations per tick (warm-started)
+    ik_damping: float = 1e-4
+    # A foothold farther than this from the one the controller would choose itself
+    # (the robot's own capture point) is clamped toward it (robustness, docs/controller.md).
+    max_foothold_offset: float = 0.35  # m
+    max_step_length: float = 0.5  # m, DESIGN section 7
+    min_foot_width: float = 0.12  # m, lateral distance between feet never below this
+    max_foot_width: float = 0.45
+    touchdown_descent: float = 0.01  # m the foot target sinks below ground at s = 1
+    late_descent_speed: float = 0.3  # m/s, keep lowering the foot past s = 1 (late touchdown)
+
+
+@dataclass
+class StanceConfig:
+    """Eq. 15 posture PD on stance joints (hip yaw keeps the foot heading; light damping)."""
+
+    kp: list[float] = field(default_factory=lambda: [30.0, 0.0, 0.0, 0.0, 0.0])
+    kd: list[float] = field(default_factory=lambda: [1.0, 0.3, 0.3, 0.3, 0.1])
+    # -J^T f ignores the leg's own weight; the leg's bias forces (mj_rne) put it back
+    # (measured: without it the standing CoM sits 6 mm high and 20 mm forward).
+    gravity_compensation: bool = True
+
+
+@dataclass
+class BlendConfig:
+    """Sigmoid blend of stance and swing torques at contact changes."""
+
+    width: float = 0.015  # s, time constant of the sigmoid
+    duration: float = 0.06  # s, total blend window (centred sigmoid over this time)
+
+
+@dataclass
+class ContactConfig:
+    """Measured touchdown detection from RobotState.contact_force."""
+
+    touchdown_force: float = 15.0  # N of normal force on a foot = touchdown
+    early_touchdown_s: float = 0.5  # a measured contact after this fraction of SSP ends it early
+    late_timeout_s: float = 0.15  # Reference ended the step, no contact yet: end it anyway
+
+
+@dataclass
+class SafetyConfig:
+    """Safe damping command after a fault or on non-finite input."""
+
+    damping_kd: float = 1.0  # N m s/rad at the motor output (sim applies it in DAMPING mode)
+    max_tilt: float = 0.8  # rad of torso tilt beyond which the controller declares a fall
+
+
+@dataclass
+class NodeSettings:
+    """How the node reads its inputs."""
+
+    # lockstep: wait for Reference(k-1) ("lockstep", the whole stack) or use the newest one
+    # ("latest", e.g. a controller and a sim without a reference service: it stands).
+    reference_input: Literal["lockstep", "latest"] = "lockstep"
+    reference_timeout_s: float = 0.5  # lockstep: after this, hold the last reference
+    state_timeout_s: float = 0.05  # realtime: no new RobotState within this -> count "late"
+
+
+@dataclass
+class ControllerConfig(ServiceConfig):
+    torso: TorsoGains = field(default_factory=TorsoGains)
+    qp: QPConfig = field(default_factory=QPConfig)
+    swing: SwingConfig = field(default_factory=SwingConfig)
+    stance: StanceConfig = field(default_factory=StanceConfig)
+    blend: BlendConfig = field(default_factory=BlendConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    node: NodeSettings = field(default_factory=NodeSettings)
+    com_height: float = 0.0  # desired CoM height when standing; 0 = from the stand keyframe

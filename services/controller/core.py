@@ -1,0 +1,429 @@
+"""The whole-body controller's pure core: RobotState + Reference -> MotorCommand (Section III).
+
+Per tick (lockstep: RobotState(k) and Reference(k-1)):
+  1. kinematics of the measured state (own MjData);
+  2. walking state machine (Reference phase + measured contact) -> per-leg stance/swing and
+     blend weights, the QP's contact schedule;
+  3. torso PD (Eq. 13) -> desired wrench; force-distribution QP (Eq. 14) -> toe/heel forces;
+  4. stance torques (Eq. 15); swing foot trajectory (Eq. 16/17) -> IK -> joint PD (Eq. 18);
+  5. sigmoid blend per leg, joint -> motor torques through the transmission, clipped to the
+     torque-speed limits; anything non-finite -> the safe damping command.
+No I/O, no clock: time is tick * dt. The QP's solve time is measured for the status only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.messages import (
+    LEFT,
+    RIGHT,
+    ControllerStatus,
+    ControlMode,
+    MotorCommand,
+    Phase,
+    Reference,
+    RobotState,
+)
+from common.robot import RobotModel, load_robot, torque_speed_limit
+from services.controller.blend import sigmoid_blend
+from services.controller.config import ControllerConfig
+from services.controller.force_distribution_qp import (
+    N_VARS,
+    QPProblem,
+    make_qp,
+    motor_map,
+    wrench_map,
+)
+from services.controller.kinematics import RobotKinematics
+from services.controller.leg_ik import LegIK
+from services.controller.stance import stance_torque
+from services.controller.state_machine import SWING, WalkingStateMachine
+from services.controller.swing import swing_target
+from services.controller.swing_pd import swing_pd
+from services.controller.torso_pd import TorsoPD
+
+QP_SOLVED, QP_REUSED, QP_FAILED = 0, 1, 2
+FD_DT = 1e-3  # s, finite-difference step for the desired joint velocity through IK
+
+
+@dataclass
+class TickInfo:
+    """What the last tick did (for tests and the status message)."""
+
+    f: np.ndarray = field(default_factory=lambda: np.zeros(N_VARS))
+    wrench_desired: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    wrench_achieved: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    tau_joint: np.ndarray = field(default_factory=lambda: np.zeros(10))
+    tau_motor: np.ndarray = field(default_factory=lambda: np.zeros(10))
+    motor_limit: np.ndarray = field(default_factory=lambda: np.zeros(10))
+    fz_ub: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    swing_target: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    qp_status: int = QP_SOLVED
+    qp_iterations: int = 0
+    qp_solve_time: float = 0.0
+    safe: bool = False
+
+
+class ControllerCore:
+    def __init__(self, cfg: ControllerConfig, robot: RobotModel | None = None) -> None:
+        self.cfg = cfg
+        self.robot = robot if robot is not None else load_robot()
+        self.dt = cfg.timing.dt
+        self.mass = self.robot.mass
+        self.omega = cfg.omega_robot
+        self.kin = RobotKinematics(self.robot)
+        self.ik = LegIK(self.robot.model, np.asarray(self.robot.joint_range[:5]))
+        qp_kw = dict(
+            w_wrench=cfg.qp.w_wrench,
+            w_du=cfg.qp.w_du,
+            mu=cfg.qp.mu,
+            fz_max=cfg.qp.fz_max,
+            axis_weights=cfg.qp.axis_weights,
+            max_iter=cfg.qp.max_iter,
+            tol=cfg.qp.tol,
+        )
+        self.qp = make_qp(cfg.qp.solver, **qp_kw)
+        self.w_dsp = np.asarray(cfg.qp.axis_weights, dtype=float)
+        self.w_ssp = np.asarray(cfg.qp.axis_weights_ssp, dtype=float)
+        tg = cfg.torso
+        self.torso_pd = TorsoPD(
+            kp=np.array([*tg.kp_pos, *tg.kp_rot], dtype=float),
+            kd=np.array([*tg.kd_pos, *tg.kd_rot], dtype=float),
+            mass=self.mass,
+            g=cfg.g,
+            ff_gain=tg.ff_gain,
+            max_pos_error=tg.max_pos_error,
+            max_rot_error=tg.max_rot_error,
+        )
+        self.sm = WalkingStateMachine(
+            touchdown_force=cfg.contact.touchdown_force,
+            early_touchdown_s=cfg.contact.early_touchdown_s,
+            late_timeout=cfg.contact.late_timeout_s,
+        )
+        self.J_MJ = np.asarray(self.robot.J_MJ)
+        self.J_MJ_T = np.ascontiguousarray(self.J_MJ.T)
+        self.J_MJ_inv = np.asarray(self.robot.J_MJ_inv)
+        self.sw_kp = np.asarray(cfg.swing.kp, dtype=float)
+        self.sw_kd = np.asarray(cfg.swing.kd, dtype=float)
+        self.st_kp = np.asarray(cfg.stance.kp, dtype=float)
+        self.st_kd = np.asarray(cfg.stance.kd, dtype=float)
+        self.q_stand = np.asarray(self.robot.stand_leg_qpos, dtype=float)
+        self.com_height = cfg.com_height if cfg.com_height > 0 else self._stand_com_height()
+        self._T = np.zeros((10, N_VARS))
+        self._G = np.zeros((6, N_VARS))
+        self._r = np.zeros((4, 3))
+        self._fz_ub = np.zeros(4)
+        self._swing_q_d = [self.q_stand[:5].copy(), self.q_stand[5:].copy()]
+        self._tau = np.zeros(10)
+        self.info = TickInfo()
+        self.reset()
+
+    # ------------------------------------------------------------------------------
+    def _stand_com_height(self) -> float:
+        d = self.robot.new_data()
+        sole = min(d.site_xpos[i][2] for i in self.robot.contact_site_ids)
+        return float(d.subtree_com[self.robot.torso_body_id][2] - sole)
+
+    def reset(self) -> None:
+        self.sm.reset()
+        self.f_last = np.tile([0.0, 0.0, self.mass * self.cfg.g / 4.0], 4)
+        self.fail_count = 0
+        self.faulted = False
+        self.fault_reason = ""
+        self.stand_target: np.ndarray | None = None
+        self.stand_yaw = 0.0
+        self.n_ticks = 0
+        self.n_qp_solved = 0
+        self.n_qp_failed = 0
+        self.n_safe = 0
+
+    def fault(self, reason: str) -> None:
+        self.faulted = True
+        self.fault_reason = reason
+        self.sm.fault()
+
+    # ------------------------------------------------------------------------------
+    def step(
+        self, robot: RobotState, ref: Reference | None, tick: int, seq: int = 0
+    ) -> tuple[MotorCommand, ControllerStatus, list[tuple[str, dict]]]:
+        """One control tick. Never raises on bad numbers: they give the safe command."""
+        self.n_ticks += 1
+        events: list[tuple[str, dict]] = []
+        t = tick * self.dt
+        qpos, qvel = robot.qpos, robot.qvel
+        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+            events.append(("fault", {"reason": "non-finite robot state", "tick": tick}))
+            return self._safe(robot, tick, seq, events, keep_state=True)
+        if ref is not None and not _ref_finite(ref):
+            events.append(("fault", {"reason": "non-finite reference", "tick": tick}))
+            ref = None
+        if self.faulted:
+            return self._safe(robot, tick, seq, events)
+        kin = self.kin
+        kin.update(qpos, qvel, with_bias=True)
+        R = kin.R
+        tilt = math.acos(max(-1.0, min(1.0, R[2, 2])))
+        if tilt > self.cfg.safety.max_tilt or robot.fallen:
+            self.fault("fall")
+            events.append(("fall", {"tilt": tilt, "tick": tick}))
+            return self._safe(robot, tick, seq, events)
+
+        # -- state machine -----------------------------------------------------------------
+        cf = robot.contact_force
+        foot_force = np.array([cf[0, 2] + cf[1, 2], cf[2, 2] + cf[3, 2]])
+        sm = self.sm
+        sm.update(t, ref, foot_force, kin.foot_pos)
+        events.extend(sm.events)
+
+        # -- Eq. 13: desired wrench ---------------------------------------------------------
+        if self.stand_target is None:
+            self.stand_target = np.array(
+                [*(0.5 * (kin.foot_pos[0, :2] + kin.foot_pos[1, :2])), self.com_height]
+            )
+            self.stand_target[2] += 0.5 * (kin.foot_pos[0, 2] + kin.foot_pos[1, 2])
+            self.stand_yaw = float(kin.rpy[2])
+        if ref is None:
+            p_d = self.stand_target
+            v_d = np.zeros(3)
+            rpy_d = np.array([0.0, 0.0, self.stand_yaw])
+            ff = np.zeros(2)
+        else:
+            p_d = np.array(ref.com_pos)
+            if p_d[2] <= 0.2:  # a reference without height: keep the standing height
+                p_d[2] = self.stand_target[2]
+            v_d = ref.com_vel
+            rpy_d = ref.torso_rpy
+            ff = ref.force_ff
+        Fd = self.torso_pd.wrench(
+            kin.com, robot.com_vel, kin.rpy, kin.omega_world, p_d, v_d, rpy_d, ff
+        )
+
+        # -- contact schedule and blend weights ----------------------------------------------
+        bl = self.cfg.blend
+        mg = self.mass * self.cfg.g
+        swing_w = [0.0, 0.0]
+        fz_ub = self._fz_ub
+        for leg in (LEFT, RIGHT):
+            sig = sigmoid_blend(t - sm.leg_changed[leg], bl.duration, bl.width)
+            if sm.leg_mode[leg] == SWING:
+                load = 1.0 - sig  # unloading after liftoff
+                swing_w[leg] = sig
+            else:
+                load = sig  # loading after touchdown
+                swing_w[leg] = 1.0 - sig
+            ub = self.cfg.qp.fz_max if load >= 1.0 else load * 0.5 * mg
+            fz_ub[2 * leg] = fz_ub[2 * leg + 1] = ub
+
+        # -- Eq. 14: force distribution ------------------------------------------------------
+        qd_m = self.J_MJ_inv @ kin.qd
+        limit = torque_speed_limit(qd_m)
+        np.subtract(kin.point_pos, kin.com, out=self._r)
+        T = motor_map(kin.J_points, self.J_MJ, self._T)
+        single = sm.state == "ssp"
+        prob = QPProblem(
+            r=self._r,
+            wrench_desired=Fd,
+            T=T,
+            motor_limit=limit * self.cfg.qp.motor_limit_fraction,
+            fz_ub=fz_ub,
+            f0=self.f_last,
+            weights=self.w_ssp if single else self.w_dsp,
+        )
+        res = self.qp.solve(prob)
+        info = self.info
+        info.qp_iterations = res.iterations
+        info.qp_solve_time = res.solve_time
+        if res.ok:
+            f = res.f
+            self.f_last = f
+            self.fail_count = 0
+            info.qp_status = QP_SOLVED
+            self.n_qp_solved += 1
+        else:
+            self.n_qp_failed += 1
+            self.fail_count += 1
+            if self.fail_count > self.cfg.qp.fail_ticks:
+                self.fault(f"QP failed {self.fail_count} ticks ({res.status})")
+                events.append(("fault", {"reason": self.fault_reason, "tick": tick}))
+                return self._safe(robot, tick, seq, events)
+            f = self.f_last * (fz_ub.repeat(3) > 0)  # reuse, but never on a swing point
+            info.qp_status = QP_REUSED
+
+        # -- Eq. 15 / Eq. 16-18 and the blend -------------------------------------------------
+        tau = self._tau
+        q, qd = kin.q, kin.qd
+        gc_sw = self.cfg.swing.gravity_compensation
+        gc_st = self.cfg.stance.gravity_compensation
+        for leg in (LEFT, RIGHT):
+            js = slice(5 * leg, 5 * leg + 5)
+            w = swing_w[leg]
+            tau_leg = np.zeros(5)
+            if w < 1.0:
+                q_post = self.q_stand[js].copy()
+                q_post[0] = 0.0
+                tau_st = stance_torque(
+                    kin.J_points, f, leg, q[js], qd[js], q_post, self.st_kp, self.st_kd
+                )
+                if gc_st:
+                    tau_st += kin.bias[js]
+                tau_leg += (1.0 - w) * tau_st
+            if w > 0.0:
+                q_d, qd_d = self._swing_joint_targets(leg, ref, t, robot, rpy_d[2])
+                tau_sw = swing_pd(q_d, qd_d, q[js], qd[js], self.sw_kp, self.sw_kd)
+                if gc_sw:
+                    tau_sw += kin.bias[js]
+                tau_leg += w * tau_sw
+            tau[js] = tau_leg
+
+        tau_m = self.J_MJ_T @ tau
+        np.clip(tau_m, -limit, limit, out=tau_m)
+        if not np.isfinite(tau_m).all():
+            events.append(("fault", {"reason": "non-finite torque", "tick": tick}))
+            return self._safe(robot, tick, seq, events, keep_state=True)
+
+        info.f = f
+        info.wrench_desired = Fd
+        info.wrench_achieved = wrench_map(self._r, self._G) @ f
+        info.tau_joint = tau.copy()
+        info.tau_motor = tau_m
+        info.motor_limit = limit
+        info.fz_ub = fz_ub.copy()
+        info.safe = False
+        cmd = MotorCommand(
+            seq=seq, tick=tick, t=t, torque=tau_m, state_tick=robot.tick, mode=ControlMode.TORQUE
+        )
+        status = ControllerStatus(
+            seq=seq,
+            tick=tick,
+            t=t,
+            qp_status=info.qp_status,
+            qp_iterations=res.iterations,
+            qp_solve_time=res.solve_time,
+            wrench_desired=Fd,
+            wrench_achieved=info.wrench_achieved,
+            contact_schedule=fz_ub > 0.0,
+            state=sm.state,
+        )
+        return cmd, status, events
+
+    # ------------------------------------------------------------------------------
+    def _swing_joint_targets(
+        self, leg: int, ref: Reference | None, t: float, robot: RobotState, yaw_d: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Desired joint angles/velocities of a leg that is (partly) swinging."""
+        st = self.sm.step
+        kin = self.kin
+        if st is None or st.swing != leg:
+            # blending out after touchdown: hold the last swing joint target
+            return self._swing_q_d[leg], np.zeros(5)
+        sc = self.cfg.swing
+        p_f = self._foothold(leg, st.stance, ref, robot)
+        z_cl = ref.z_cl if ref is not None else self.cfg.gait.z_cl
+        p_i = st.p_start
+        pos, vel = swing_target(st.s, p_i, p_f, z_cl, st.s_rate, sc.touchdown_descent)
+        if st.late_since is not None:
+            pos[2] -= sc.late_descent_speed * (t - st.late_since)
+            vel[:] = 0.0
+            vel[2] = -sc.late_descent_speed
+        self.info.swing_target = pos
+        torso_pos = robot.qpos[:3]
+        q_d = self.ik.solve(leg, pos, torso_pos, kin.R, yaw_d)
+        # velocity of the target relative to the torso-fixed leg base
+        v_rel = vel - kin.J_feet_base[leg] @ robot.qvel[:6]
+        q_d2 = self.ik.solve(leg, pos + v_rel * FD_DT, torso_pos, kin.R, yaw_d)
+        qd_d = (q_d2 - q_d) / FD_DT
+        self._swing_q_d[leg] = q_d
+        return q_d, qd_d
+
+    def _foothold(
+        self, swing: int, stance: int, ref: Reference | None, robot: RobotState
+    ) -> np.ndarray:
+        """Touchdown target (x, y, z): the Reference's foothold made safe.
+
+        Clamped (in the heading frame) to a step length <= max_step_length and a lateral
+        distance to the stance foot within [min_foot_width, max_foot_width] on the correct
+        side; if it is farther than max_foothold_offset from the robot's own capture point,
+        it is pulled toward it (the robot's measured state wins over a far-off reference).
+        """
+        sc = self.cfg.swing
+        kin = self.kin
+        st = self.sm.step
+        stance_xy = kin.foot_pos[stance, :2]
+        if ref is not None:
+            target = np.array(ref.foothold, dtype=float)
+        else:
+            target = stance_xy.copy()
+            target[1] += -0.25 if stance == LEFT else 0.25
+        cp = robot.com_pos[:2] + robot.com_vel[:2] / self.omega
+        d = target - cp
+        dist = math.hypot(d[0], d[1])
+        if dist > sc.max_foothold_offset:
+            target = cp + d * (sc.max_foothold_offset / dist)
+        yaw = kin.rpy[2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        rel = target - stance_xy
+        fwd = c * rel[0] + s * rel[1]
+        lat = -s * rel[0] + c * rel[1]
+        fwd = min(max(fwd, -sc.max_step_length), sc.max_step_length)
+        sign = -1.0 if stance == LEFT else 1.0  # the swing foot's side
+        lat_abs = min(max(sign * lat, sc.min_foot_width), sc.max_foot_width)
+        lat = sign * lat_abs
+        out = np.empty(3)
+        out[0] = stance_xy[0] + c * fwd - s * lat
+        out[1] = stance_xy[1] + s * fwd + c * lat
+        out[2] = st.p_start[2] if st is not None else kin.foot_pos[swing, 2]
+        return out
+
+    def _safe(
+        self,
+        robot: RobotState,
+        tick: int,
+        seq: int,
+        events: list[tuple[str, dict]],
+        keep_state: bool = False,
+    ) -> tuple[MotorCommand, ControllerStatus, list[tuple[str, dict]]]:
+        """Damping command: tau_m = -kd * motor speed (the sim also damps in DAMPING mode)."""
+        self.n_safe += 1
+        qv = robot.qvel
+        tau_m = np.zeros(10)
+        if np.isfinite(qv).all():
+            qd_m = self.J_MJ_inv @ np.asarray(qv)[np.asarray(self.robot.dof_idx)]
+            tau_m = -self.cfg.safety.damping_kd * qd_m
+            lim = torque_speed_limit(qd_m)
+            np.clip(tau_m, -lim, lim, out=tau_m)
+        if not np.isfinite(tau_m).all():
+            tau_m = np.zeros(10)
+        self.info.safe = True
+        self.info.tau_motor = tau_m
+        cmd = MotorCommand(
+            seq=seq,
+            tick=tick,
+            t=tick * self.dt,
+            torque=tau_m,
+            state_tick=robot.tick,
+            mode=ControlMode.DAMPING,
+        )
+        status = ControllerStatus(
+            seq=seq, tick=tick, t=tick * self.dt, qp_status=QP_FAILED, state="fault"
+        )
+        return cmd, status, events
+
+
+def _ref_finite(ref: Reference) -> bool:
+    return bool(
+        np.isfinite(ref.com_pos).all()
+        and np.isfinite(ref.com_vel).all()
+        and np.isfinite(ref.force_ff).all()
+        and np.isfinite(ref.torso_rpy).all()
+        and np.isfinite(ref.foothold).all()
+        and math.isfinite(ref.s)
+        and math.isfinite(ref.t_ssp)
+        and math.isfinite(ref.z_cl)
+    )
+
+
+__all__ = ["ControllerCore", "Phase"]

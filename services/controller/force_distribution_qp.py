@@ -1,0 +1,285 @@
+"""Force-distribution QP (Eq. 14): toe/heel ground reaction forces for a desired CoM wrench.
+
+Decision variable f (12): the world-frame force [fx, fy, fz] on the robot at each contact
+point, in CONTACT_POINTS order (left toe, left heel, right toe, right heel).
+
+    min_f  w1 || W (G f - F_d) ||^2 + w2 || f - f0 ||^2                          # Eq. 14
+    s.t.   | T f | <= tau_m        motor torque-speed limits, T = -J_MJ^T J^T (per leg)
+           | f_x |, | f_y | <= mu f_z   friction pyramid
+           0 <= f_z <= f_ub          no pull; a swing point's box is [0, 0], so its
+                                     friction rows force f_x = f_y = 0 as well (a point
+                                     being unloaded or loaded gets a ramped f_ub)
+
+G is the 6x12 wrench map of Eq. 12 ([I; hat(r_i)] per point, r_i from the CoM to the point).
+The paper writes the motor map as J_MJ^T J_JT^T R_BW f with a body-frame Jacobian; with the
+world-frame contact Jacobian J = R J_body this is the same product, J_body^T R^T f = J^T f.
+The minus sign: a stance leg produces the ground force f on the robot with joint torques
+tau = -J^T f (statics of M qdd + h = S^T tau + J_c^T f); Eq. 15 uses the same T.
+
+Two solvers of the same problem:
+- ``NativeForceQP``: Clarabel's native API. P, q, A, b are assembled in numpy with a fixed
+  CSC sparsity (every structurally possible entry kept, zeros included), the solver is built
+  once and each tick only the values change through ``solver.update`` (presolve and chordal
+  decomposition off so that in-place updates are allowed).
+- ``CvxpyForceQP``: CVXPY with Parameters (DPP), solved by Clarabel through CVXPY: the
+  readable specification and the test oracle.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+N_POINTS = 4
+N_VARS = 3 * N_POINTS
+N_MOTORS = 10
+POINT_LEG = (0, 0, 1, 1)  # leg of each contact point (LEFT, LEFT, RIGHT, RIGHT)
+
+
+@dataclass
+class QPProblem:
+    """One tick's data of Eq. 14 (all world frame)."""
+
+    r: np.ndarray  # (4, 3) CoM -> contact point vectors
+    wrench_desired: np.ndarray  # (6,) F_d = [F, tau] about the CoM
+    T: np.ndarray  # (10, 12) motor torques per unit contact force (block diagonal per leg)
+    motor_limit: np.ndarray  # (10,) |tau_m| bound per motor
+    fz_ub: np.ndarray  # (4,) upper bound on each point's f_z; 0 = swing point (forces zero)
+    f0: np.ndarray  # (12,) previous solution (solution filter)
+    weights: np.ndarray | None = None  # (6,) per-axis wrench weights; None = the solver's
+
+
+@dataclass
+class QPResult:
+    f: np.ndarray  # (12,)
+    ok: bool
+    status: str
+    iterations: int
+    solve_time: float  # s, wall time measured around the solver call
+
+
+def wrench_map(r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """G (6x12) of Eq. 12: net wrench about the CoM from the point forces."""  # Eq. 12
+    G = np.zeros((6, N_VARS)) if out is None else out
+    for i in range(N_POINTS):
+        c = 3 * i
+        G[0, c] = G[1, c + 1] = G[2, c + 2] = 1.0
+        x, y, z = r[i]
+        # hat(r) = [[0, -z, y], [z, 0, -x], [-y, x, 0]]
+        G[3, c + 1], G[3, c + 2] = -z, y
+        G[4, c], G[4, c + 2] = z, -x
+        G[5, c], G[5, c + 1] = -y, x
+    return G
+
+
+def motor_map(J_points: np.ndarray, J_MJ: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """T (10x12): motor torques from point forces, T = -J_MJ^T J^T (per leg, block diagonal).
+
+    J_points: (4, 3, 5) world-frame translational Jacobian of each contact point with respect
+    to its own leg's 5 joint velocities. J_MJ: (10, 10) motor velocity -> joint velocity.
+    """
+    T = np.zeros((N_MOTORS, N_VARS)) if out is None else out
+    for leg in (0, 1):
+        js = slice(5 * leg, 5 * leg + 5)
+        # joint torques per unit force of the leg's two points: (5, 6)
+        JT = np.concatenate([J_points[2 * leg].T, J_points[2 * leg + 1].T], axis=1)
+        T[js, 6 * leg : 6 * leg + 6] = -J_MJ[js, js].T @ JT
+    return T
+
+
+def _constraint_rows(mu: float) -> tuple[np.ndarray, int, int, int]:
+    """Dense A template of the inequality system A f <= b (motor rows filled per tick).
+
+    Rows: 0..9 +T f <= lim, 10..19 -T f <= lim, then per point 4 friction rows, then per
+    point -f_z <= 0 and f_z <= f_ub.
+    """
+    n_rows = 2 * N_MOTORS + 4 * N_POINTS + 2 * N_POINTS
+    A = np.zeros((n_rows, N_VARS))
+    fr0 = 2 * N_MOTORS
+    for i in range(N_POINTS):
+        c = 3 * i
+        r = fr0 + 4 * i
+        A[r, c], A[r, c + 2] = 1.0, -mu
+        A[r + 1, c], A[r + 1, c + 2] = -1.0, -mu
+        A[r + 2, c + 1], A[r + 2, c + 2] = 1.0, -mu
+        A[r + 3, c + 1], A[r + 3, c + 2] = -1.0, -mu
+    fz0 = fr0 + 4 * N_POINTS
+    for i in range(N_POINTS):
+        A[fz0 + 2 * i, 3 * i + 2] = -1.0
+        A[fz0 + 2 * i + 1, 3 * i + 2] = 1.0
+    return A, n_rows, fr0, fz0
+
+
+class NativeForceQP:
+    """Eq. 14 on Clarabel's native API, built once, data updated in place each tick."""
+
+    def __init__(
+        self,
+        w_wrench: float,
+        w_du: float,
+        mu: float,
+        fz_max: float,
+        axis_weights=(1.0,) * 6,
+        max_iter: int = 50,
+        tol: float = 1e-7,
+    ) -> None:
+        self.w1 = float(w_wrench)
+        self.w2 = float(w_du)
+        self.fz_max = float(fz_max)
+        self.W = np.asarray(axis_weights, dtype=float)
+        self._A_dense, self.n_rows, self._fr0, self._fz0 = _constraint_rows(mu)
+        # Motor rows may touch every force of their own leg (fixed structural pattern).
+        mask = self._A_dense != 0.0
+        for leg in (0, 1):
+            mask[5 * leg : 5 * leg + 5, 6 * leg : 6 * leg + 6] = True
+            mask[N_MOTORS + 5 * leg : N_MOTORS + 5 * leg + 5, 6 * leg : 6 * leg + 6] = True
+        self._A_rows, self._A_cols, A_csc = _csc_pattern(mask)
+        P_mask = np.triu(np.ones((N_VARS, N_VARS), dtype=bool))
+        self._P_rows, self._P_cols, P_csc = _csc_pattern(P_mask)
+        self._G = np.zeros((6, N_VARS))
+        self._b = np.zeros(self.n_rows)
+        self._q = np.zeros(N_VARS)
+        self._eye = np.eye(N_VARS)
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.presolve_enable = False  # keeps every row, so data updates stay allowed
+        settings.chordal_decomposition_enable = False
+        settings.max_iter = int(max_iter)
+        settings.tol_gap_abs = settings.tol_gap_rel = float(tol)
+        settings.tol_feas = float(tol)
+        settings.equilibrate_enable = True
+        settings.iterative_refinement_max_iter = 4
+        self.settings = settings
+        cones = [clarabel.NonnegativeConeT(self.n_rows)]
+        # Build with a neutral feasible instance, then only update values.
+        P_csc.data[:] = 1.0 * (self._P_rows == self._P_cols)
+        A_csc.data[:] = self._A_dense[self._A_rows, self._A_cols]
+        self._solver = clarabel.DefaultSolver(P_csc, self._q, A_csc, self._b, cones, settings)
+        if not self._solver.is_data_update_allowed():
+            raise RuntimeError("clarabel refuses in-place data updates with these settings")
+        self._P_data = np.zeros(len(self._P_rows))
+        self._A_data = A_csc.data.copy()
+        self._A_full = self._A_dense.copy()
+
+    def solve(self, prob: QPProblem) -> QPResult:
+        G = wrench_map(prob.r, self._G)
+        W = self.W if prob.weights is None else prob.weights
+        Gw = G * W[:, None]
+        # Eq. 14 as 1/2 f'Pf + q'f: P = 2(w1 G'WG + w2 I), q = -2(w1 G'W F_d + w2 f0)
+        H = Gw.T @ G
+        H *= 2.0 * self.w1
+        H += (2.0 * self.w2) * self._eye
+        self._P_data[:] = H[self._P_rows, self._P_cols]
+        np.multiply(Gw.T @ prob.wrench_desired, -2.0 * self.w1, out=self._q)
+        self._q -= (2.0 * self.w2) * prob.f0
+        A = self._A_full
+        A[:N_MOTORS] = prob.T
+        A[N_MOTORS : 2 * N_MOTORS] = -prob.T
+        self._A_data[:] = A[self._A_rows, self._A_cols]
+        b = self._b
+        lim = np.maximum(prob.motor_limit, 0.0)
+        b[:N_MOTORS] = lim
+        b[N_MOTORS : 2 * N_MOTORS] = lim
+        b[self._fz0 + 1 : self._fz0 + 2 * N_POINTS : 2] = np.minimum(prob.fz_ub, self.fz_max)
+        t0 = time.perf_counter()
+        self._solver.update(P=self._P_data, q=self._q, A=self._A_data, b=b)
+        sol = self._solver.solve()
+        dt = time.perf_counter() - t0
+        status = str(sol.status)
+        ok = status == "Solved" or status == "AlmostSolved"
+        f = np.asarray(sol.x, dtype=float)
+        if ok and not np.isfinite(f).all():
+            ok = False
+        return QPResult(f=f, ok=ok, status=status, iterations=int(sol.iterations), solve_time=dt)
+
+
+def _csc_pattern(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, sp.csc_matrix]:
+    """Row/col index of every kept entry in CSC order, and a CSC matrix with that pattern."""
+    cols, rows = np.nonzero(mask.T)  # column-major order = CSC data order
+    n_rows, n_cols = mask.shape
+    mat = sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_rows, n_cols))
+    mat.sort_indices()
+    assert mat.nnz == len(rows)
+    return rows, cols, mat
+
+
+class CvxpyForceQP:
+    """Eq. 14 in CVXPY with Parameters (DPP): the readable specification and the oracle."""
+
+    def __init__(
+        self,
+        w_wrench: float,
+        w_du: float,
+        mu: float,
+        fz_max: float,
+        axis_weights=(1.0,) * 6,
+        max_iter: int = 50,
+        tol: float = 1e-7,
+    ) -> None:
+        import cvxpy as cp  # only this path needs the modelling layer
+
+        self._cp = cp
+        self.W = np.asarray(axis_weights, dtype=float)
+        self.Gw = cp.Parameter((6, N_VARS), name="G_weighted")
+        self.Fw = cp.Parameter(6, name="F_d_weighted")
+        self.T = cp.Parameter((N_MOTORS, N_VARS), name="T")
+        self.lim = cp.Parameter(N_MOTORS, nonneg=True, name="tau_m")
+        self.fz_ub = cp.Parameter(N_POINTS, nonneg=True, name="fz_max_active")
+        self.f0 = cp.Parameter(N_VARS, name="f0")
+        f = cp.Variable(N_VARS, name="f")
+        fx, fy, fz = f[0::3], f[1::3], f[2::3]
+        # Eq. 14
+        cost = w_wrench * cp.sum_squares(self.Gw @ f - self.Fw) + w_du * cp.sum_squares(f - self.f0)
+        cons = [
+            cp.abs(self.T @ f) <= self.lim,  # motor limits
+            cp.abs(fx) <= mu * fz,  # friction pyramid
+            cp.abs(fy) <= mu * fz,
+            fz >= 0,  # no pull
+            fz <= self.fz_ub,  # swing points: [0, 0]
+        ]
+        self.f = f
+        self.problem = cp.Problem(cp.Minimize(cost), cons)
+        assert self.problem.is_dpp()
+        self.fz_max = float(fz_max)
+        self._solver_opts = {
+            "max_iter": int(max_iter),
+            "tol_gap_abs": tol,
+            "tol_gap_rel": tol,
+            "tol_feas": tol,
+        }
+
+    def solve(self, prob: QPProblem) -> QPResult:
+        cp = self._cp
+        G = wrench_map(prob.r)
+        sw = np.sqrt(self.W if prob.weights is None else prob.weights)
+        self.Gw.value = G * sw[:, None]
+        self.Fw.value = prob.wrench_desired * sw
+        self.T.value = prob.T
+        self.lim.value = np.maximum(prob.motor_limit, 0.0)
+        self.fz_ub.value = np.clip(prob.fz_ub, 0.0, self.fz_max)
+        self.f0.value = prob.f0
+        t0 = time.perf_counter()
+        try:
+            self.problem.solve(solver=cp.CLARABEL, warm_start=False, **self._solver_opts)
+        except cp.error.SolverError as exc:
+            return QPResult(np.zeros(N_VARS), False, f"error: {exc}", 0, time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        status = str(self.problem.status)
+        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.f.value is not None
+        f = np.asarray(self.f.value, dtype=float) if self.f.value is not None else np.zeros(N_VARS)
+        stats = self.problem.solver_stats
+        iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else 0
+        return QPResult(f=f, ok=ok, status=status, iterations=iters, solve_time=dt)
+
+
+def make_qp(solver: str, **kw) -> NativeForceQP | CvxpyForceQP:
+    """The QP selected in config (``qp.solver``)."""
+    if solver == "clarabel":
+        return NativeForceQP(**kw)
+    if solver == "cvxpy":
+        return CvxpyForceQP(**kw)
+    raise ValueError(f"qp.solver: unknown solver {solver!r} (allowed: clarabel, cvxpy)")

@@ -1,0 +1,135 @@
+"""ControllerNode: the controller core wired to Zenoh (DESIGN sections 3, 5 and 8).
+
+In: RobotState (lockstep: the state of tick k), Reference (lockstep: Reference(k-1), or the
+newest one with ``node.reference_input = "latest"``; realtime: the newest, zero-order hold).
+Out: MotorCommand(k) answering RobotState(k) (control QoS), ControllerStatus (bulk),
+Events (step_start, touchdown, fall, fault).
+
+ctl ops: reset (clear a fault, stand again), estop (fault -> safe damping command), info.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from common.messages import Reference, RobotState
+from common.node import LockstepTimeout, Node
+from services.controller.config import ControllerConfig
+from services.controller.core import ControllerCore
+
+
+class ControllerNode(Node):
+    SERVICE = "controller"
+
+    def __init__(self, cfg: ControllerConfig, session: Any = None) -> None:
+        self.core = ControllerCore(cfg)  # model and QP built before any Zenoh
+        super().__init__(self.SERVICE, cfg, session=session)
+        self.cfg: ControllerConfig = cfg
+        self.cmd_pub = self.publisher(self.keys.motor_command, qos="control")
+        self.status_pub = self.publisher(self.keys.controller_status, qos="bulk")
+        if self.lockstep:
+            self.state_in = self.lockstep_input(self.keys.robot_state, RobotState)
+        else:
+            self.state_in = self.latest_input(self.keys.robot_state, RobotState)
+        if self.lockstep and cfg.node.reference_input == "lockstep":
+            self.ref_in = self.lockstep_input(self.keys.reference, Reference)
+        else:
+            self.ref_in = self.latest_input(self.keys.reference, Reference)
+        self._ref: Reference | None = None
+
+    # -- loop -------------------------------------------------------------------------
+    def loop(self) -> None:
+        self.set_state("active")
+        if self.lockstep:
+            self._loop_lockstep()
+        else:
+            self._loop_realtime()
+
+    def _loop_lockstep(self) -> None:
+        tick = 0
+        while not self.stopping.is_set():
+            self.process_control()
+            try:
+                state = self.state_in.wait_for(tick)
+            except LockstepTimeout:
+                if self.stopping.is_set():
+                    return
+                latest = self.state_in.latest
+                if latest is not None and latest.tick > tick:
+                    self.count("resync")
+                    tick = latest.tick  # the sim moved on (or restarted): follow it
+                continue
+            if state is None:
+                continue
+            ref = self._reference_lockstep(tick)
+            self._control(state, ref, tick)
+            tick += 1
+
+    def _reference_lockstep(self, tick: int) -> Reference | None:
+        if tick <= 0:
+            return None
+        if self.cfg.node.reference_input == "latest":
+            return self.ref_in.latest
+        try:
+            ref = self.ref_in.wait_for(tick - 1, timeout=self.cfg.node.reference_timeout_s)
+        except LockstepTimeout:
+            if self.stopping.is_set():
+                return self._ref
+            self.count("reference_timeouts")
+            return self._ref  # hold the last reference (zero-order hold)
+        if ref is not None:
+            self._ref = ref
+        return ref
+
+    def _loop_realtime(self) -> None:
+        timeout = self.cfg.node.state_timeout_s
+        while not self.stopping.is_set():
+            self.process_control()
+            state = self.state_in.wait(timeout)
+            if state is None:
+                self.count("late")
+                continue
+            newest = self.ref_in.poll()
+            if newest is not None:
+                self._ref = newest
+            elif self._ref is not None and self.ref_in.age() > self.cfg.timing.stale_s:
+                self.count("stale_reference")
+            self._control(state, self._ref, state.tick)
+
+    def _control(self, state: RobotState, ref: Reference | None, tick: int) -> None:
+        t0 = time.perf_counter()
+        cmd, status, events = self.core.step(state, ref, tick, seq=self.cmd_pub.next_seq())
+        self.cmd_pub.put(cmd)
+        dt = time.perf_counter() - t0
+        self.record_tick(dt)
+        self.status_pub.put(status.replace(seq=self.status_pub.next_seq(), tick_compute_time=dt))
+        for kind, payload in events:
+            self.event(kind, tick=tick, t=cmd.t, **payload)
+        if self.core.faulted:
+            if self.state != "faulted":
+                self.set_state("faulted")
+        elif self.state == "faulted":
+            self.set_state("active")
+
+    # -- control ------------------------------------------------------------------------
+    def handle_control(self, op: str, args: dict) -> dict:
+        core = self.core
+        if op == "reset":
+            core.reset()
+            self.set_state("active")
+            self.event("reset", source_op="reset")
+        elif op == "estop":
+            core.fault("estop")
+            self.event("estop", active=True)
+        elif op != "info":
+            raise ValueError(f"unknown op {op!r}; allowed: reset, estop, info, status")
+        return {
+            "state": core.sm.state,
+            "faulted": core.faulted,
+            "fault_reason": core.fault_reason,
+            "ticks": core.n_ticks,
+            "qp_solved": core.n_qp_solved,
+            "qp_failed": core.n_qp_failed,
+            "solver": self.cfg.qp.solver,
+        }
