@@ -156,10 +156,10 @@ class ControllerCore:
         t = tick * self.dt
         qpos, qvel = robot.qpos, robot.qvel
         if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
-            events.append(("fault", {"reason": "non-finite robot state", "tick": tick}))
+            events.append(("fault", {"reason": "non-finite robot state"}))
             return self._safe(robot, tick, seq, events, keep_state=True)
         if ref is not None and not _ref_finite(ref):
-            events.append(("fault", {"reason": "non-finite reference", "tick": tick}))
+            events.append(("fault", {"reason": "non-finite reference"}))
             ref = None
         if self.faulted:
             return self._safe(robot, tick, seq, events)
@@ -169,7 +169,7 @@ class ControllerCore:
         tilt = math.acos(max(-1.0, min(1.0, R[2, 2])))
         if tilt > self.cfg.safety.max_tilt or robot.fallen:
             self.fault("fall")
-            events.append(("fall", {"tilt": tilt, "tick": tick}))
+            events.append(("fall", {"tilt": tilt}))
             return self._safe(robot, tick, seq, events)
 
         # -- state machine -----------------------------------------------------------------
@@ -248,7 +248,7 @@ class ControllerCore:
             self.fail_count += 1
             if self.fail_count > self.cfg.qp.fail_ticks:
                 self.fault(f"QP failed {self.fail_count} ticks ({res.status})")
-                events.append(("fault", {"reason": self.fault_reason, "tick": tick}))
+                events.append(("fault", {"reason": self.fault_reason}))
                 return self._safe(robot, tick, seq, events)
             f = self.f_last * (fz_ub.repeat(3) > 0)  # reuse, but never on a swing point
             info.qp_status = QP_REUSED
@@ -282,7 +282,7 @@ class ControllerCore:
         tau_m = self.J_MJ_T @ tau
         np.clip(tau_m, -limit, limit, out=tau_m)
         if not np.isfinite(tau_m).all():
-            events.append(("fault", {"reason": "non-finite torque", "tick": tick}))
+            events.append(("fault", {"reason": "non-finite torque"}))
             return self._safe(robot, tick, seq, events, keep_state=True)
 
         info.f = f
