@@ -1,0 +1,213 @@
+"""The gateway node: the UDP server wired to Zenoh (DESIGN sections 5 and 6).
+
+Per valid packet: publish one HumanState (tick = packet seq for tele-v1, round(t/dt) for
+tello-hmi), then reply with the filtered HapticCommand. Lockstep: wait for the
+HapticCommand of that tick (timeout = fault). Realtime: reply at once with the latest.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import socket
+import time
+
+from common.messages import Event, HapticCommand, RobotState
+from common.node import LockstepTimeout, Node
+from services.hmi_gateway.config import HmiGatewayConfig
+from services.hmi_gateway.core import GatewayCore
+
+_MAX_DATAGRAM = 2048  # larger than any valid packet; a longer one is truncated -> "size"
+
+
+class HmiGatewayNode(Node):
+    SERVICE = "hmi_gateway"
+
+    def __init__(self, cfg: HmiGatewayConfig, session=None) -> None:
+        super().__init__(self.SERVICE, cfg, session=session)
+        self.gcfg = cfg
+        self.core = GatewayCore(cfg)
+        self.human_pub = self.publisher(self.keys.human_state, qos="control")
+        if self.lockstep:
+            self.haptic_in = self.lockstep_input(self.keys.haptic, HapticCommand)
+        else:
+            self.haptic_in = self.latest_input(self.keys.haptic, HapticCommand)
+        self.robot_in = self.latest_input(self.keys.robot_state, RobotState)
+        self.events_in = self.fifo_input(self.keys.events, Event)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
+        self.sock.settimeout(cfg.udp.recv_timeout_s)
+        self.address = self.sock.getsockname()  # (host, port) actually bound
+        self.peer: tuple | None = None  # the cRIO's address (last valid packet)
+        self.link_ok = False  # no packet yet: the watchdog starts at the first one
+        self._ever_linked = False
+        self._last_valid = -math.inf  # monotonic time of the last valid packet
+        self._last_reply_wall = -math.inf
+        self._robot_seen_tick = -1
+        self._buf = bytearray(_MAX_DATAGRAM)
+        self.sent_zero_on_exit = False
+
+    # -- control --------------------------------------------------------------------
+    def handle_control(self, op: str, args: dict) -> dict:
+        if op == "estop":
+            self.core.estop = True
+            self.event("estop", reason=str(args.get("reason", "ctl")))
+            return {"estop": True}
+        if op == "clear_estop":
+            self.core.estop = False
+            return {"estop": False}
+        if op in ("clear_fault", "reset"):
+            self.core.fault = False
+            self.core.estop = self.core.estop and op != "reset"
+            self.set_state("active" if self.link_ok else "ready")
+            return {"fault": False}
+        if op == "counters":
+            return {"counters": dict(self.core.counters)}
+        raise ValueError(
+            f"unknown op {op!r}; allowed: estop, clear_estop, clear_fault, reset, counters, status"
+        )
+
+    def _drain_events(self) -> None:
+        for ev in self.events_in.drain():
+            if ev.source == self.name:
+                continue  # our own events come back to us; they are not orders
+            if ev.kind == "estop":
+                self.core.estop = True
+            elif ev.kind == "fault":
+                self.core.fault = True
+
+    # -- time bases -------------------------------------------------------------------
+    def _now(self, tick: int) -> float:
+        return tick * self.cfg.timing.dt if self.lockstep else time.monotonic()
+
+    def _update_robot(self) -> None:
+        msg = self.robot_in.poll()
+        if self.lockstep:
+            if msg is not None:
+                self._robot_seen_tick = max(self._robot_seen_tick, msg.tick)
+            # Before the first RobotState, count from tick 0 (deterministic grace).
+            self.core.set_robot_time(max(self._robot_seen_tick, 0) * self.cfg.timing.dt)
+        elif msg is not None:
+            self.core.set_robot_time(self.robot_in.latest_time)
+
+    def _counters_to_health(self) -> None:
+        for k, v in self.core.counters.items():
+            self.counters[k] = v
+        self.counters["haptic_nonfinite"] = self.core.filter.nonfinite
+
+    # -- watchdog --------------------------------------------------------------------
+    def _watchdog(self, wall: float) -> None:
+        if not self.link_ok:
+            return
+        if self.lockstep:
+            lost = wall - self._last_reply_wall > self.cfg.timing.lockstep_timeout_s
+        else:
+            lost = wall - self._last_valid > self.gcfg.link.timeout_s
+        if lost:
+            self.link_ok = False
+            self.count("hmi_lost")
+            self.set_state("degraded")
+            self.event("hmi_lost", tick=self.core.last_tick, since_s=wall - self._last_valid)
+
+    # -- loop -------------------------------------------------------------------------
+    def loop(self) -> None:
+        sock = self.sock
+        buf = self._buf
+        while not self.stopping.is_set():
+            self.process_control()
+            self._drain_events()
+            try:
+                n, addr = sock.recvfrom_into(buf)
+            except (TimeoutError, BlockingIOError):
+                self._watchdog(time.monotonic())
+                self._counters_to_health()
+                continue
+            except OSError:
+                self.count("socket_errors")
+                continue
+            t0 = time.perf_counter()
+            self._handle(bytes(buf[:n]), addr)
+            self.record_tick(time.perf_counter() - t0)
+            if self.stats.count % 64 == 0:  # Health reads node counters; copy ours in
+                self._counters_to_health()
+            self._watchdog(time.monotonic())
+        self._shutdown()
+
+    def _handle(self, data: bytes, addr: tuple) -> None:
+        wall = time.monotonic()
+        v = self.core.on_datagram(data, addr, wall, allow_resync=not self.link_ok)
+        if v.human is None:
+            # A retransmission of the packet we answered last gets the same answer again
+            # (the pilot resends when a reply is lost); it is still counted as duplicate.
+            if (
+                v.reason == "duplicate"
+                and addr == self.peer
+                and v.tick == self.core.last_tick
+                and self.core.last_reply is not None
+            ):
+                self.count("retransmits")
+                sock_send(self.sock, self.core.last_reply, addr)
+            return
+        human = v.human
+        tick = v.tick
+        self.human_pub.put(human.replace(seq=self.human_pub.next_seq()))
+        self.peer = addr
+        self._last_valid = wall
+        if not self.link_ok:
+            self.link_ok = True
+            if self._ever_linked:
+                self.event("hmi_recovered", tick=tick)
+            self._ever_linked = True
+            if self.state != "faulted":
+                self.set_state("active")
+        if self.lockstep:
+            if not self.core.fault and not self.core.shutdown:
+                try:
+                    cmd = self.haptic_in.wait_for(tick)
+                except LockstepTimeout:
+                    cmd = None
+                    if not self.stopping.is_set():
+                        self.core.fault = True  # the node base already raised the Event
+                if cmd is not None:
+                    self.core.set_command(cmd, cmd.tick * self.cfg.timing.dt)
+        else:
+            cmd = self.haptic_in.poll()
+            if cmd is not None:
+                self.core.set_command(cmd, self.haptic_in.latest_time)
+        self._update_robot()
+        reply = self.core.reply(self._now(tick), human)
+        sock_send(self.sock, reply, addr)
+        self._last_reply_wall = time.monotonic()
+
+    def _shutdown(self) -> None:
+        """Ramp to zero while still answering, then send one zero-force packet."""
+        core = self.core
+        core.shutdown = True
+        end = time.monotonic() + self.gcfg.link.shutdown_serve_s
+        self.sock.settimeout(0.002)
+        while time.monotonic() < end and self.peer is not None:
+            try:
+                n, addr = self.sock.recvfrom_into(self._buf)
+            except (TimeoutError, BlockingIOError):
+                continue
+            except OSError:
+                break
+            v = core.on_datagram(bytes(self._buf[:n]), addr, time.monotonic())
+            if v.human is not None:
+                self.human_pub.put(v.human.replace(seq=self.human_pub.next_seq()))
+                sock_send(self.sock, core.reply(self._now(v.tick), v.human), addr)
+            if core.last_output is not None and not core.last_output.force.any():
+                break
+        if self.peer is not None:
+            sock_send(self.sock, core.zero_reply(), self.peer)
+            self.sent_zero_on_exit = True
+        self._counters_to_health()
+
+    def on_stop(self) -> None:
+        self.sock.close()
+
+
+def sock_send(sock: socket.socket, data: bytes, addr: tuple) -> None:
+    with contextlib.suppress(OSError):  # the pilot may be gone; the next packet will tell
+        sock.sendto(data, addr)

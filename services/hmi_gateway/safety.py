@@ -1,0 +1,116 @@
+"""The haptic safety filter: what the gateway lets through to the pilot's torso.
+
+Pure: time is an input (lockstep: tick * dt; realtime: the monotonic clock). Per axis:
+
+1. the target is the latest HapticCommand force, saturated to the configured limits
+   (120 N sagittal, 80 N frontal by default; a command may ask for lower limits);
+2. the target is zero while in *doubt*: the command or the robot state is older than
+   ``stale_s`` (or never came), the command is not finite, e-stop, fault or shutdown;
+3. the output moves toward the target at most ``slew_rate`` N/s.
+
+Because the ramp to zero runs at the slew rate and the config requires
+``slew_rate * ramp_s >= max limit``, the output is zero within ``ramp_s`` of the doubt
+starting, and never exceeds the limits nor the slew rate, whatever the input.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.messages import HapticFlags
+from services.hmi_gateway.config import HapticLimits
+
+_DOUBT_FLAGS = HapticFlags.ESTOP | HapticFlags.STALE | HapticFlags.FAULT | HapticFlags.SHUTDOWN
+
+
+@dataclass(slots=True)
+class SafetyOutput:
+    force: np.ndarray  # [N], x sagittal, y frontal; always finite and within limits
+    limits: np.ndarray  # the limits in force this tick
+    flags: int  # HapticFlags: why the force is being held at / ramped to zero
+    doubt: bool
+
+
+class HapticSafetyFilter:
+    def __init__(self, limits: HapticLimits) -> None:
+        self.max_force = np.asarray(limits.max_force, dtype=float)
+        self.slew_rate = float(limits.slew_rate)
+        self.stale_s = float(limits.stale_s)
+        self.ramp_s = float(limits.ramp_s)
+        self.out = np.zeros(2)
+        self._last_now: float | None = None
+        self._target = np.zeros(2)
+        self._lim = self.max_force.copy()
+        self.nonfinite = 0  # commands refused for non-finite values
+
+    def reset(self) -> None:
+        self.out[:] = 0.0
+        self._last_now = None
+
+    def step(
+        self,
+        now: float,
+        command: np.ndarray | None,
+        command_time: float,
+        robot_time: float,
+        estop: bool = False,
+        fault: bool = False,
+        shutdown: bool = False,
+        command_limits: np.ndarray | None = None,
+        command_flags: int = 0,
+    ) -> SafetyOutput:
+        # A command that itself says e-stop/fault/stale is a doubt too.
+        flags = int(command_flags) & _DOUBT_FLAGS
+        if estop:
+            flags |= HapticFlags.ESTOP
+        if fault:
+            flags |= HapticFlags.FAULT
+        if shutdown:
+            flags |= HapticFlags.SHUTDOWN
+        if (
+            command is None
+            or not now - command_time <= self.stale_s  # also catches NaN / -inf times
+            or not now - robot_time <= self.stale_s
+        ):
+            flags |= HapticFlags.STALE
+        lim = self._lim
+        lim[:] = self.max_force
+        if command_limits is not None:
+            for i in (0, 1):
+                c = float(command_limits[i])
+                if math.isfinite(c) and 0.0 < c < lim[i]:
+                    lim[i] = c
+        target = self._target
+        if not flags and command is not None:
+            fx, fy = float(command[0]), float(command[1])
+            if math.isfinite(fx) and math.isfinite(fy):
+                target[0] = min(max(fx, -lim[0]), lim[0])
+                target[1] = min(max(fy, -lim[1]), lim[1])
+            else:
+                self.nonfinite += 1
+                flags |= HapticFlags.STALE
+        if flags:
+            target[:] = 0.0
+        dt = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
+        if not math.isfinite(dt):
+            dt = 0.0
+        self._last_now = now if math.isfinite(now) else self._last_now
+        step_max = self.slew_rate * dt
+        out = self.out
+        for i in (0, 1):
+            delta = min(max(target[i] - out[i], -step_max), step_max)
+            v = out[i] + delta
+            # the hard limits are the configured ones (constant, so this never breaks the
+            # slew limit: the output was already inside them)
+            out[i] = min(max(v, -self.max_force[i]), self.max_force[i])
+            if abs(out[i]) < 1e-12:
+                out[i] = 0.0
+        return SafetyOutput(
+            force=out.copy(),
+            limits=lim.copy(),
+            flags=flags,
+            doubt=bool(flags),
+        )

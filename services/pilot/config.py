@@ -1,0 +1,61 @@
+"""PilotConfig: where the gateway is, the codec, the scenario and the pilot's body."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from common.config import ServiceConfig
+
+
+@dataclass
+class PilotUdpConfig:
+    gateway_host: str = "127.0.0.1"
+    gateway_port: int = 54003
+    bind_host: str = "127.0.0.1"  # the pilot's own socket (the cRIO's address)
+    bind_port: int = 0
+    # lockstep: resend the packet if no reply came within this (the gateway answers a
+    # duplicate of its last packet with the same reply); realtime never waits.
+    resend_s: float = 0.5
+
+
+@dataclass
+class PilotCodecConfig:
+    name: Literal["tele-v1", "tello-hmi"] = "tele-v1"
+    checksum: Literal["clean", "legacy"] = "clean"  # tello-hmi reply variant
+
+
+@dataclass
+class PilotRunConfig:
+    scenario: str = "velocity-tracking"  # a name in services/pilot/scenarios/ or a path
+    robot_feedback: bool = True  # read RobotState(k-2) as visual feedback (False: alone)
+    lean_mapping: Literal["detected", "nominal"] = "detected"
+    start_wait_s: float = 0.1  # without a robot, place the target after this
+
+
+@dataclass
+class BodyConfig:
+    """The human model beyond DESIGN's constants (docs/pilot.md gives the sources)."""
+
+    lateral_gain: float = 1.0  # multiplies the LQR foot-placement gain (stable 0.75-1.25)
+    placement_noise: float = 0.005
+    z_noise: float = 0.0005
+    stance_z_noise: float = 0.0003
+    com_noise: float = 0.0003
+    lean_drift: float = 0.004
+    lean_drift_tau: float = 0.8
+    sagittal_stiffness: float = 4000.0
+    max_lean: float = 0.45
+    ankle_gain: float = 0.8
+    ankle_range: float = 0.03
+    max_lean_rate: float = 0.5
+    body_tau_s: float = 0.08
+    start_dsp_s: float = 0.6
+
+
+@dataclass
+class PilotConfig(ServiceConfig):
+    udp: PilotUdpConfig = field(default_factory=PilotUdpConfig)
+    codec: PilotCodecConfig = field(default_factory=PilotCodecConfig)
+    pilot: PilotRunConfig = field(default_factory=PilotRunConfig)
+    body: BodyConfig = field(default_factory=BodyConfig)

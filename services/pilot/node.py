@@ -1,0 +1,205 @@
+"""The virtual pilot node: plays the cRIO over real UDP, reads RobotState as its eyes.
+
+Lockstep: the pilot is the clock of the human side. It sends the packet of tick k only
+after it has the reply to tick k-1, and uses RobotState(k-2) as what it sees. Realtime:
+it sends at 1 kHz by the wall clock (Pacer) and uses the latest reply and RobotState.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import socket
+import time
+
+import numpy as np
+
+from common.hmi_wire import Codec, WireError
+from common.messages import RobotState
+from common.node import Node, Pacer
+from services.pilot.config import PilotConfig
+from services.pilot.core import PilotCore, lean_mapping
+from services.pilot.human import HumanParams
+from services.pilot.scenario import load_scenario
+
+
+def human_params(cfg: PilotConfig) -> HumanParams:
+    b = dataclasses.asdict(cfg.body)
+    return HumanParams(
+        mass=cfg.human.mass,
+        lip_height=cfg.human.lip_height,
+        g=cfg.g,
+        foot_width=cfg.human.foot_width,
+        **b,
+    )
+
+
+def make_core(cfg: PilotConfig) -> PilotCore:
+    scenario = load_scenario(cfg.pilot.scenario)
+    hp = human_params(cfg)
+    mapping = lean_mapping(
+        scenario,
+        hp,
+        cfg.robot_model.lip_height,
+        cfg.human.swing_on_z,
+        cfg.human.contact_z,
+        cfg.pilot.lean_mapping,
+    )
+    return PilotCore(
+        scenario, hp, mapping, cfg.timing.dt, cfg.seed, start_wait_s=cfg.pilot.start_wait_s
+    )
+
+
+class PilotNode(Node):
+    SERVICE = "pilot"
+
+    def __init__(self, cfg: PilotConfig, session=None) -> None:
+        self.core = make_core(cfg)  # before the session: a bad scenario fails fast
+        super().__init__(self.SERVICE, cfg, session=session)
+        self.pcfg = cfg
+        self.codec = Codec(cfg.codec.name, cfg.codec.checksum)
+        self.gateway = (cfg.udp.gateway_host, cfg.udp.gateway_port)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
+        self.address = self.sock.getsockname()
+        self.feedback = cfg.pilot.robot_feedback
+        if self.lockstep and self.feedback:
+            self.robot_in = self.lockstep_input(self.keys.robot_state, RobotState)
+        else:
+            self.robot_in = self.latest_input(self.keys.robot_state, RobotState)
+        self.force = np.zeros(2)
+        self.tick = 0
+        self.replies = 0
+        self._recoveries = 0
+        self._buf = bytearray(2048)
+
+    # -- replies ----------------------------------------------------------------------
+    def _accept_reply(self, data: bytes, addr: tuple, want_seq: int | None) -> bool:
+        """Decode a reply; True if it answers ``want_seq`` (any reply if None)."""
+        if addr[0] != self.gateway[0] or addr[1] != self.gateway[1]:
+            self.count("reply_foreign")
+            return False
+        try:
+            r = self.codec.decode_haptic(data)
+        except WireError as exc:
+            self.count(f"reply_{exc.reason}")
+            return False
+        if not np.isfinite(r.force).all():
+            self.count("reply_nonfinite")
+            self.force[:] = 0.0
+            return True
+        self.force[:] = r.force
+        self.replies += 1
+        return want_seq is None or self.codec.name != "tele-v1" or r.seq == want_seq
+
+    def _drain_replies(self) -> None:
+        self.sock.setblocking(False)
+        while True:
+            try:
+                n, addr = self.sock.recvfrom_into(self._buf)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self.count("socket_errors")
+                return
+            self._accept_reply(bytes(self._buf[:n]), addr, None)
+
+    def _send_and_wait(self, packet: bytes, seq: int) -> bool:
+        """Lockstep: send, wait for the reply of ``seq``, resending; False on timeout."""
+        deadline = time.monotonic() + self.cfg.timing.lockstep_timeout_s
+        resend_s = self.pcfg.udp.resend_s
+        self.sock.sendto(packet, self.gateway)
+        next_resend = time.monotonic() + resend_s
+        while not self.stopping.is_set():
+            now = time.monotonic()
+            if now >= deadline:
+                return False
+            self.sock.settimeout(max(1e-4, min(next_resend, deadline) - now))
+            try:
+                n, addr = self.sock.recvfrom_into(self._buf)
+            except TimeoutError:
+                if time.monotonic() >= next_resend:
+                    self.count("resent")
+                    self.sock.sendto(packet, self.gateway)
+                    next_resend = time.monotonic() + resend_s
+                continue
+            except OSError:
+                self.count("socket_errors")
+                time.sleep(0.001)
+                continue
+            if self._accept_reply(bytes(self._buf[:n]), addr, seq):
+                return True
+        return False
+
+    # -- one tick -----------------------------------------------------------------------
+    def _step(self, tick: int, robot: RobotState | None) -> bytes:
+        rx = float(robot.com_pos[0]) if robot is not None else None
+        rv = float(robot.com_vel[0]) if robot is not None else None
+        out = self.core.step(tick, self.force, rx, rv)
+        if self.core.body.recoveries != self._recoveries:
+            self._recoveries = self.core.body.recoveries
+            self.count("pilot_lost_balance")
+            self.event("info", tick=tick, t=tick * self.cfg.timing.dt, pilot="lost balance")
+        for ev in out.events:
+            self.event("scenario", tick=tick, t=tick * self.cfg.timing.dt,
+                       scenario=self.core.scenario.name, **ev.payload())  # fmt: skip
+        return self.codec.encode_state(out.sample)
+
+    def loop(self) -> None:
+        if not self.wait_for_start():  # the launcher's start gate (timing.wait_for_start)
+            return
+        self.set_state("active")
+        if self.lockstep:
+            self._loop_lockstep()
+        else:
+            self._loop_realtime()
+
+    def _loop_lockstep(self) -> None:
+        while not self.stopping.is_set():
+            self.process_control()
+            k = self.tick
+            t0 = time.perf_counter()
+            robot = None
+            if self.feedback and k >= 2:
+                # a LockstepTimeout propagates: the node base has reported the fault and
+                # exits non-zero (unless we are stopping)
+                robot = self.robot_in.wait_for(k - 2)
+            packet = self._step(k, robot)
+            self.record_tick(time.perf_counter() - t0)
+            if not self._send_and_wait(packet, k):
+                if not self.stopping.is_set():
+                    self.fault("no_haptic_reply", tick=k)
+                    self.exit_code = 1
+                return
+            self.tick = k + 1
+
+    def _loop_realtime(self) -> None:
+        pacer = Pacer(self.cfg.timing.dt)
+        robot = None
+        while not self.stopping.is_set():
+            self.process_control()
+            t0 = time.perf_counter()
+            self._drain_replies()
+            if self.feedback:
+                msg = self.robot_in.poll()
+                robot = msg if msg is not None else robot
+            packet = self._step(self.tick, robot)
+            try:
+                self.sock.sendto(packet, self.gateway)
+            except OSError:
+                self.count("socket_errors")
+            self.record_tick(time.perf_counter() - t0)
+            missed = pacer.wait()
+            if missed:
+                self.count("late", missed)
+                for j in range(missed):  # keep the body on the wall clock
+                    self.core.step(self.tick + 1 + j, self.force, None if robot is None else
+                                   float(robot.com_pos[0]))  # fmt: skip
+            self.tick += 1 + missed
+
+    def handle_control(self, op: str, args: dict) -> dict:
+        if op == "scenario_state":
+            return {"tick": self.tick, "done": self.core.done}
+        raise ValueError(f"unknown op {op!r}; allowed: scenario_state, status")
+
+    def on_stop(self) -> None:
+        self.sock.close()

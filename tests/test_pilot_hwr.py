@@ -1,0 +1,84 @@
+"""The virtual pilot drives the reference issue's HWR: it walks at the scenario's speeds."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from common.config import load
+from common.hmi_wire import Codec
+from services.hmi_gateway.config import HmiGatewayConfig
+from services.hmi_gateway.validate import InboundValidator
+from services.pilot.config import PilotConfig
+from services.pilot.node import make_core
+from services.reference.config import ReferenceConfig
+from services.reference.core import ReferenceCore
+
+DT = 0.001
+
+
+def _drive(feedback: bool, seconds: float = 44.0):
+    """Pilot -> tele-v1 -> gateway validation -> ReferenceCore, tick by tick.
+
+    With ``feedback`` the pilot sees a perfect robot: the reference's desired robot CoM
+    x two ticks old (as RobotState(k-2) would be), and feels the reference's haptic force.
+    """
+    pilot = make_core(load(PilotConfig, env={}))
+    val = InboundValidator(load(HmiGatewayConfig, env={}))
+    codec = Codec("tele-v1")
+    ref = ReferenceCore(load(ReferenceConfig, env={}))
+    n = round(seconds / DT)
+    robot_x = np.zeros(n)
+    seen = [None, None]
+    force = np.zeros(2)
+    events = []
+    for k in range(n):
+        out = pilot.step(k, force, seen[-2] if feedback else None)
+        events += out.events
+        v = val.check(codec.encode_state(out.sample), ("127.0.0.1", 1), k * DT)
+        assert v.human is not None, v.reason
+        r = ref.step(v.human, None, k, k * DT)
+        robot_x[k] = r.reference.com_pos[0]
+        if feedback:
+            force = np.asarray(r.haptic.force)
+        seen.append(float(robot_x[k]))
+    return robot_x, events
+
+
+def _segments(events):
+    """(speed, t0, t1, target x at t1) of each segment from the scenario events."""
+    out = []
+    for a, b in itertools.pairwise(events):
+        out.append((a.target_mps, a.t0, b.t0, a.target_x + a.target_mps * (b.t0 - a.t0)))
+    return out
+
+
+@pytest.mark.slow
+def test_hwr_driven_by_the_pilot_alone_walks_at_the_scenario_speeds() -> None:
+    x, events = _drive(feedback=False)
+    assert [e.state for e in events][-1] == "done"
+    speeds = []
+    for v, t0, t1, _x1 in _segments(events):
+        i0, i1 = round((t0 + 0.5 * (t1 - t0)) / DT), round(t1 / DT) - 1
+        measured = (x[i1] - x[i0]) / ((i1 - i0) * DT)  # second half: after the transition
+        speeds.append(measured)
+        assert measured == pytest.approx(v, abs=0.02 + 0.05 * abs(v)), (v, measured)
+    assert speeds[1] < speeds[2] < speeds[3]
+
+
+@pytest.mark.slow
+def test_with_visual_feedback_the_pilot_keeps_the_robot_on_the_target() -> None:
+    x, events = _drive(feedback=True)
+    segments = _segments(events)
+    for i, (v, _t0, t1, x1) in enumerate(segments):
+        got = x[round(t1 / DT) - 1]
+        # the last segment is the abrupt stop from 0.3 m/s, which overshoots (as it did
+        # for the paper's pilot) and is coming back when the scenario ends
+        tol = 0.2 if i == len(segments) - 1 else 0.1
+        assert got == pytest.approx(x1, abs=tol), (v, got, x1)
+    # the overshoot of the abrupt stop is bounded, and the pilot brings the robot back
+    overshoot = x.max() - segments[-1][3]
+    assert 0.0 < overshoot < 0.4
+    assert x[-1] < x.max() - 0.1
