@@ -96,6 +96,15 @@ _QOS: dict[str, dict[str, Any]] = {
     },
     "bulk": {"priority": zenoh.Priority.DATA_LOW},
 }
+# Lockstep cannot lose a message (a consumer would wait for it until its timeout), and it
+# has at most a few messages in flight per edge, so its control traffic blocks instead of
+# dropping: zenoh's DROP discards a sample when the transmit queue stays busy for ~1 ms,
+# which happens on a loaded 2-core machine (seen as lost ticks in the first full runs).
+_QOS["control_lockstep"] = {
+    **_QOS["control"],
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+    "reliability": zenoh.Reliability.RELIABLE,
+}
 
 
 # ----------------------------------------------------------------------------------------
@@ -104,9 +113,9 @@ _QOS: dict[str, dict[str, Any]] = {
 class Publisher:
     """A declared publisher of messages with a per-publisher sequence counter."""
 
-    def __init__(self, session: zenoh.Session, key: str, qos: QoS) -> None:
+    def __init__(self, session: zenoh.Session, key: str, qos: str) -> None:
         if qos not in _QOS:
-            raise ValueError(f"qos {qos!r}: allowed values: {', '.join(_QOS)}")
+            raise ValueError(f"qos {qos!r}: allowed values: control, event, bulk")
         self.key = key
         self._pub = session.declare_publisher(key, **_QOS[qos])
         self._seq = 0
@@ -411,6 +420,8 @@ class Node:
 
     # -- declarations -----------------------------------------------------------------
     def publisher(self, key: str, qos: QoS = "control") -> Publisher:
+        if qos == "control" and self.lockstep:
+            qos = "control_lockstep"  # type: ignore[assignment]
         pub = Publisher(self.session, key, qos)
         self._publishers.append(pub)
         return pub
