@@ -204,7 +204,15 @@ def _rejected(health: list[dict[str, Any]]) -> dict[str, int]:
         if h.get("service") == "hmi_gateway":
             last = h
     counters = last.get("counters", {}) if last else {}
-    return {k: int(v) for k, v in counters.items() if k.startswith("rejected")}
+    by_reason = {
+        k.removeprefix("rejected_"): int(v)
+        for k, v in counters.items()
+        if k.startswith("rejected_") and v
+    }
+    return {
+        "total": int(counters.get("packets_rejected", sum(by_reason.values()))),
+        "by_reason": by_reason,
+    }
 
 
 # ----------------------------------------------------------------------------------------
@@ -406,10 +414,21 @@ def write_report(run: Path, **meta: Any) -> dict[str, Any]:
         "exit_codes": meta.get("exit_codes", {}),
         "end_reason": meta.get("reason", ""),
     }
-    (run / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True))
+    (run / "metrics.json").write_text(json.dumps(_json_clean(metrics), indent=2))
     figures = write_figures(run, series, events, cfg) if series.get("robot") else []
     (run / "report.md").write_text(_markdown(metrics, figures))
     return metrics
+
+
+def _json_clean(value: Any) -> Any:
+    """NaN (a figure that could not be computed) becomes null: metrics.json is strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_clean(v) for v in value]
+    return value
 
 
 def _rtf(states: list[dict[str, Any]]) -> float:
@@ -443,7 +462,8 @@ def _markdown(m: dict[str, Any], figures: list[str]) -> str:
         f"| haptic force peak / RMS | {m['haptic_force_N']['peak']:.1f} / "
         f"{m['haptic_force_N']['rms']:.1f} N |",
         f"| faults | {m['faults']} {', '.join(m.get('fault_reasons', []))} |",
-        f"| packets rejected | {m['packets_rejected'] or 'none'} |",
+        f"| packets rejected | {m['packets_rejected']['total']} "
+        f"{m['packets_rejected']['by_reason'] or ''} |",
     ]
     if "qp_solved_share" in m:
         lines.append(f"| QP solved | {100 * m['qp_solved_share']:.3f} % of ticks |")
