@@ -1,0 +1,108 @@
+"""Configuration of the reference generator (defaults documented in docs/reference.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from common.config import ServiceConfig
+
+
+@dataclass
+class PhaseDetectionConfig:
+    """Human phase from the pilot's foot heights (thresholds: DESIGN section 7)."""
+
+    swing_on_z: float | None = None  # None: human.swing_on_z (7 mm)
+    contact_z: float | None = None  # None: human.contact_z (4 mm)
+    ground_z: float = 0.0  # foot z on the ground in the HMI frame
+
+
+@dataclass
+class StepTimingConfig:
+    """Eq. 17 fit of the swing-foot height (damped least squares, Levenberg-Marquardt)."""
+
+    refit_every: int = 5  # ticks between refits (200 Hz at 1 kHz)
+    min_samples: int = 20  # no fit before this many swing samples
+    max_samples: int = 2000  # buffer size (2 s at 1 kHz)
+    lm_iterations: int = 4  # LM iterations per refit (warm started)
+    lm_lambda0: float = 1e-3  # initial Marquardt damping
+    prior_weight_t: float = 0.02  # weak pull toward the last step's T_SSP [m per s]
+    prior_weight_z: float = 0.02  # weak pull toward the last step's z_cl [m per m]
+    t_ssp_min: float = 0.08
+    t_ssp_max: float = 1.5
+    z_cl_min: float = 0.01
+    z_cl_max: float = 0.3
+    dsp_filter: float = 0.5  # weight of the newest measured DSP in its running estimate
+
+
+@dataclass
+class BilateralConfig:
+    """DESIGN section 8: robot force = scale F_H + K dxi; haptic = m_H h_H w_H^2 dv."""
+
+    # K = k m_R h_R omega_R^2 on the normalised DCM error. Chosen in closed loop with the
+    # MuJoCo sim and the controller (docs/reference.md): frontal feedback through the force
+    # destabilises line feet (the foothold does the frontal work), k = 1 falls at a stop.
+    k_sagittal: float = 0.5
+    k_frontal: float = 0.0
+    haptic_gain_sagittal: float = 1.0  # multiplies the haptic law per plane
+    # 0.25: with the current controller and virtual pilot, 1.0 and 0.5 destabilise the
+    # frontal pilot-robot loop in the velocity-tracking scenario (docs/reference.md)
+    haptic_gain_frontal: float = 0.25
+    haptic_sign_x: float = 1.0  # HMI frame convention (+1: +x pushes the pilot forward)
+    haptic_sign_y: float = 1.0
+    haptic_limit_x: float = 120.0  # N (DESIGN section 6)
+    haptic_limit_y: float = 80.0
+    frontal_force_source: Literal["lip_cop", "force_plate"] = "lip_cop"
+    # what the robot is compared with in the DCM feedback and the haptic law: the HWR /
+    # pilot itself (DESIGN 8, "pilot") or the robot reference made from it ("reference");
+    # the same under scaling.velocity = "dcm", different under "kinematic" (docs/reference.md)
+    compare_to: Literal["pilot", "reference"] = "reference"
+
+
+@dataclass
+class ScalingConfig:
+    # kinematic: com_vel = d/dt com_pos (s xd_H); dcm: xd_R = xd_H h_R w_R / (h_H w_H)
+    velocity: Literal["dcm", "kinematic"] = "kinematic"
+    origin_from_robot: bool = True  # latch the world origin at the first RobotState
+    origin_x: float = 0.0  # used until then (or always, if not origin_from_robot)
+    origin_y: float = 0.0
+
+
+@dataclass
+class FootholdConfig:
+    max_step: float | None = None  # None: robot_model.max_step (0.5 m)
+    # H-LIP P2 correction on the lateral error; 0 = the paper's rule (falls in MuJoCo:
+    # docs/reference.md), 1 = deadbeat
+    lateral_gain: float = 1.0
+    # step width: the pilot's, scaled (the paper) or the robot's nominal (robot_model.foot_width)
+    width_source: Literal["scaled_pilot", "robot"] = "scaled_pilot"
+    min_width: float = 0.06  # lateral step saturation (no crossing of the feet)
+    max_width: float = 0.40
+
+
+@dataclass
+class StandstillConfig:
+    stale_timeout_s: float = 0.05  # pilot data older than this: bring the robot to rest
+    resume_blend_s: float = 0.2  # frontal blend back to the pilot after a stale period
+    resume_ramp_s: float = 1.0  # the pilot's lean (x_H) ramps in over this after a standstill
+    rest_tolerance: float = 1e-6  # |xd| below which the HWR is at rest in DSP
+    # a pilot lateral CoM step larger than this in one sample is a glitch: blended out
+    pilot_jump_m: float = 0.01
+
+
+@dataclass
+class LockstepConfig:
+    # the first HumanState may take a while (the pilot starts last): wait this long for
+    # it, then treat the pilot as lost (timing.lockstep_timeout_s applies afterwards)
+    startup_timeout_s: float = 60.0
+
+
+@dataclass
+class ReferenceConfig(ServiceConfig):
+    phase: PhaseDetectionConfig = field(default_factory=PhaseDetectionConfig)
+    step_timing: StepTimingConfig = field(default_factory=StepTimingConfig)
+    bilateral: BilateralConfig = field(default_factory=BilateralConfig)
+    scaling: ScalingConfig = field(default_factory=ScalingConfig)
+    foothold: FootholdConfig = field(default_factory=FootholdConfig)
+    standstill: StandstillConfig = field(default_factory=StandstillConfig)
+    lockstep: LockstepConfig = field(default_factory=LockstepConfig)

@@ -1,0 +1,670 @@
+"""The reference generator's pure core: HumanState + RobotState -> Reference, HapticCommand.
+
+One ``step`` per tick, no I/O and no clock: the caller passes the tick and its time.
+Pieces: phase.py (pilot phase and step events), step_timing.py (Eq. 17 fit), hwr.py
+(Algorithm 1), scaling.py, bilateral.py, foothold.py. The frontal reference is the
+pilot's own lateral motion; when the pilot is stale (or a standstill is requested) an
+autonomous frontal H-LIP takes over and both planes are brought to rest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common import lip
+from common.messages import (
+    LEFT,
+    HapticCommand,
+    HapticFlags,
+    HumanState,
+    Phase,
+    Reference,
+    ReferenceFlags,
+    RobotState,
+)
+
+from .bilateral import BilateralLaw, saturate
+from .config import ReferenceConfig
+from .foothold import lateral_step, sagittal_step
+from .hwr import HumanWalkingReference
+from .phase import D2S, NONE, S2D, HumanPhaseDetector
+from .scaling import Scaling
+from .step_timing import StepTimeFit
+
+
+@dataclass
+class ReferenceOutput:
+    reference: Reference
+    haptic: HapticCommand
+    events: list[tuple[str, dict]] = field(default_factory=list)
+
+
+class FrontalModel:
+    """Autonomous frontal H-LIP, used only while the pilot is stale (or on standstill).
+
+    It runs in the robot's world frame with omega_R, started (and re-started at every
+    lift-off) from the robot's measured lateral state and stance foot, so the frontal
+    reference and the lateral footholds stay consistent with the robot; without a robot
+    state it runs in the pilot's frame with omega_H (the same logic, an exact model).
+
+    It brings the lateral motion to rest in three footfalls, each planned at the start
+    of its SSP from the (predicted) pre-impact state (Eq. 3a, Eq. 5):
+    0. ``lip.two_step_to``: the step that, with the next, ends two SSPs later at rest
+       half a width inside the stance foot;
+    1. the step that makes the next SSP end with zero lateral velocity (one equation,
+       one unknown: the velocity row of Eq. 5);
+    2. the last step, twice the CoM's offset from the stance foot (clamped to the width
+       limits), so the feet are symmetric about the resting CoM.
+    The DSP after it is the standstill: the reference then settles on the midpoint of
+    the feet (critically damped, ``settle_tau`` s), where a DSP can hold it.
+    """
+
+    def __init__(self, settle_tau: float = 0.15) -> None:
+        self.active = False
+        self.settle_tau = settle_tau
+        self.omega = 1.0
+        self.robot_frame = False
+        self.settled = False
+        self.reset_state(0.0, 0.0, 0.0, Phase.DSP)
+
+    def reset_state(self, y_world: float, yd: float, foot_y: float, phase: int) -> None:
+        self.foot_y = foot_y  # stance foot (newest in DSP)
+        self.other_y = foot_y  # the other foot
+        self.y_plus, self.yd_plus = y_world - foot_y, yd
+        self.y, self.yd = self.y_plus, self.yd_plus
+        self.t = 0.0
+        self.phase = phase
+
+    def start(
+        self,
+        omega: float,
+        robot_frame: bool,
+        y_world: float,
+        yd: float,
+        foot_y: float,
+        other_y: float,
+        phase: int,
+        width: float,
+        limits: tuple[float, float],
+    ) -> None:
+        self.active = True
+        self.omega = omega
+        self.robot_frame = robot_frame
+        self.width = width
+        self.limits = limits
+        self.reset_state(y_world, yd, foot_y, phase)
+        self.other_y = other_y
+        self.stage = 0
+        self.step = 0.0  # planned offset of the next foot from foot_y
+        self.planned = False
+        self.settled = False
+        self.settle_from: tuple[float, float] | None = None
+
+    def tick(self, phase: int, transition: int, dt: float) -> None:
+        self.t += dt
+        if self.settle_from is not None:
+            self._settle()
+        elif self.phase == Phase.SSP:
+            self.y, self.yd = lip.ssp_flow(self.y_plus, self.yd_plus, self.omega, self.t)
+        else:
+            self.y, self.yd = lip.dsp_flow(self.y_plus, self.yd_plus, self.t)
+        if transition == S2D:
+            self.other_y = self.foot_y + self.step  # the swing foot lands
+            self.stage += 1
+            self.planned = False
+            if self.stage >= 3:  # the last footfall: settle in this DSP
+                self.settled = True
+                self.settle_from = (self.foot_y + self.y, self.yd)
+                self.t = 0.0
+        elif transition == D2S:
+            self.foot_y, self.other_y = self.other_y, self.foot_y
+            self.y, self.yd = lip.reset_d2s(self.y, self.yd, self.step)  # Eq. 2b
+        if transition != NONE and self.settle_from is None:
+            self.y_plus, self.yd_plus = self.y, self.yd
+            self.t = 0.0
+            self.phase = phase
+
+    def _settle(self) -> None:
+        """Critically damped approach of the midpoint of the feet, at rest."""
+        y0, v0 = self.settle_from
+        mid = 0.5 * (self.foot_y + self.other_y)
+        tau = self.settle_tau
+        e0 = y0 - mid
+        c = v0 + e0 / tau
+        decay = math.exp(-self.t / tau)
+        y_world = mid + (e0 + c * self.t) * decay
+        self.yd = (c - (e0 + c * self.t) / tau) * decay
+        self.y = y_world - self.foot_y
+
+    def plan(self, stance: int, remaining: float, t_ssp: float, t_dsp: float) -> None:
+        """At the start of each autonomous SSP: this footfall's lateral step."""
+        if self.planned:
+            return
+        self.planned = True
+        y_pre, yd_pre = lip.ssp_flow(self.y, self.yd, self.omega, max(remaining, 0.0))
+        side = -1.0 if stance == LEFT else 1.0  # the swing foot's side
+        lo, hi = self.limits
+        if self.stage == 0:
+            y_rest = side * 0.5 * self.width  # CoM half a width inside the stance foot
+            u, _ = lip.two_step_to(y_pre, yd_pre, y_rest, 0.0, self.omega, t_ssp, t_dsp)
+        elif self.stage == 1:
+            A, B = lip.s2s_matrices(self.omega, t_ssp, t_dsp)
+            u = -(A[1, 0] * y_pre + A[1, 1] * yd_pre) / B[1]
+        else:
+            u = 2.0 * y_pre
+        self.step = side * min(max(side * u, lo), hi)  # on the swing side, within limits
+
+    @property
+    def world_y(self) -> float:
+        return self.foot_y + self.y
+
+
+class ReferenceCore:
+    def __init__(self, cfg: ReferenceConfig) -> None:
+        self.cfg = cfg
+        self.dt = cfg.timing.dt
+        hu, rm = cfg.human, cfg.robot_model
+        self.omega_h = cfg.omega_human
+        self.omega_r = cfg.omega_robot
+        pc = cfg.phase
+        self.swing_on_z = hu.swing_on_z if pc.swing_on_z is None else pc.swing_on_z
+        self.contact_z = hu.contact_z if pc.contact_z is None else pc.contact_z
+        self.max_step = rm.max_step if cfg.foothold.max_step is None else cfg.foothold.max_step
+        # What the thresholded detector sees of the nominal gait (Eq. 17 swing).
+        self.nominal_ssp, self.nominal_dsp = lip.detected_gait(
+            cfg.gait.t_ssp, cfg.gait.t_dsp, cfg.gait.z_cl, self.swing_on_z, self.contact_z
+        )
+        self.scaling = Scaling(
+            hu.lip_height, self.omega_h, rm.lip_height, self.omega_r, cfg.scaling.velocity
+        )
+        self.law = BilateralLaw(
+            hu.mass, hu.lip_height, self.omega_h, rm.mass, rm.lip_height, self.omega_r
+        )
+        st = cfg.step_timing
+        self.fit = StepTimeFit(
+            pc.ground_z,
+            cfg.gait.t_ssp,
+            cfg.gait.z_cl,
+            max_samples=st.max_samples,
+            lm_iterations=st.lm_iterations,
+            lm_lambda0=st.lm_lambda0,
+            prior_weight_t=st.prior_weight_t,
+            prior_weight_z=st.prior_weight_z,
+            t_ssp_bounds=(st.t_ssp_min, st.t_ssp_max),
+            z_cl_bounds=(st.z_cl_min, st.z_cl_max),
+        )
+        self.detector = HumanPhaseDetector(self.swing_on_z, self.contact_z, pc.ground_z)
+        self.hwr = HumanWalkingReference(self.omega_h, self.nominal_ssp, self.nominal_dsp)
+        self.frontal = FrontalModel()
+        self.n_out = 0  # messages produced (the seq of both outputs; survives reset())
+        self.nonfinite = 0  # ticks whose result was not finite (held the last Reference)
+        self.last_valid: Reference | None = None
+        self.holding = False
+        self.reset()
+
+    # -- life cycle -----------------------------------------------------------------------
+    def reset(self) -> None:
+        cfg = self.cfg
+        self.detector.reset()
+        self.hwr.reset()
+        self.hwr.t_ssp, self.hwr.t_dsp = self.nominal_ssp, self.nominal_dsp
+        self.frontal.active = False
+        self.t_ssp_est = self.nominal_ssp  # detected SSP duration, current step
+        self.t_ssp_prior = self.nominal_ssp  # last step's measured SSP duration
+        self.t_dsp_est = self.nominal_dsp
+        self.eq17_prior = (cfg.gait.t_ssp, cfg.gait.z_cl)  # last step's Eq. 17 fit
+        self.z_cl_est = cfg.gait.z_cl
+        self._robot_ok = False
+        self.human: HumanState | None = None
+        self.human_t = -math.inf
+        self.robot: RobotState | None = None
+        self.robot_t = -math.inf
+        self.origin: tuple[float, float] | None = (
+            None if cfg.scaling.origin_from_robot else (cfg.scaling.origin_x, cfg.scaling.origin_y)
+        )
+        self.stale = False
+        self.standstill_requested = False
+        self.autonomous = False
+        self.blend_left = 0.0
+        self.ramp_left = 0.0
+        self.prev_y: tuple[float, float] | None = None  # last frontal output (pilot frame)
+        self.pilot_jumps = 0
+        self.jump_event = False
+        self.blend_dy = 0.0
+        self.blend_dyd = 0.0
+        self.swing_ticks = 0
+        self.dsp_valid = False
+        self.foothold = np.zeros(2)
+        self.foothold_set = False
+        self.last_tick = -1
+
+    def request_standstill(self, on: bool) -> None:
+        self.standstill_requested = on
+
+    # -- the tick ---------------------------------------------------------------------------
+    def step(
+        self, human: HumanState | None, robot: RobotState | None, tick: int, t: float
+    ) -> ReferenceOutput:
+        cfg = self.cfg
+        events: list[tuple[str, dict]] = []
+        fresh = human is not None
+        if fresh:
+            self.human, self.human_t = human, t
+        if robot is not None:
+            self.robot, self.robot_t = robot, t
+            if self.origin is None:
+                self.origin = (float(robot.com_pos[0]), float(robot.com_pos[1]))
+        h = self.human
+        stale_now = h is None or (t - self.human_t) > cfg.standstill.stale_timeout_s
+        robot_ok = self.robot is not None and (t - self.robot_t) <= cfg.standstill.stale_timeout_s
+        self._robot_ok = robot_ok
+        if stale_now and not self.stale and h is not None:
+            events.append(("pilot_stale", {"age_s": t - self.human_t}))
+        if not stale_now and self.stale:
+            events.append(("pilot_resumed", {"standstill": self.autonomous}))
+        self.stale = stale_now and h is not None
+        want_autonomous = self.stale or self.standstill_requested or h is None
+
+        # -- phase: the pilot's feet, or our own clock while autonomous ------------------
+        upd = None
+        if fresh:
+            upd = self.detector.update(float(h.foot_pos[0, 2]), float(h.foot_pos[1, 2]))
+        if want_autonomous and not self.autonomous:
+            self._enter_autonomous()
+        transition, stance = NONE, self.hwr.stance
+        if self.autonomous:
+            if not want_autonomous and self.hwr.phase == Phase.DSP:
+                self._leave_autonomous()
+                if self.detector.phase == Phase.SSP:  # the pilot is already mid-step
+                    transition, stance = D2S, self.detector.stance
+            else:
+                transition, stance = self._autonomous_phase()
+        elif upd is not None and upd.transition != NONE:
+            transition, stance = upd.transition, upd.stance
+
+        # -- step timing (Eq. 17 fit) and the HWR's duration estimates ---------------------
+        hwr = self.hwr
+        if transition == S2D:
+            measured = hwr.t + self.dt
+            self.dsp_valid = not self.autonomous  # a pilot touchdown: its DSP can be timed
+            if not self.autonomous:
+                self.t_ssp_prior = min(
+                    max(measured, cfg.step_timing.t_ssp_min), cfg.step_timing.t_ssp_max
+                )
+                if self.fit.fit is not None:
+                    self.eq17_prior = (self.fit.fit.t_ssp, self.fit.fit.z_cl)
+        elif transition == D2S:
+            if self.dsp_valid:
+                measured = hwr.t + self.dt
+                a = cfg.step_timing.dsp_filter
+                self.t_dsp_est = (1.0 - a) * self.t_dsp_est + a * measured
+            z_swing = float(h.foot_pos[1 - stance, 2]) if h is not None else self.swing_on_z
+            self.fit.begin(z_swing, *self.eq17_prior)
+            self.swing_ticks = 0
+            if not self.autonomous:
+                self.t_ssp_est = self.t_ssp_prior
+        if (hwr.phase == Phase.SSP and transition == NONE) or transition == D2S:
+            self._update_fit(h, fresh, stance, transition)
+        hwr.t_ssp, hwr.t_dsp = self.t_ssp_est, self.t_dsp_est
+
+        # -- Algorithm 1 ---------------------------------------------------------------------
+        x_h = 0.0 if self.autonomous or h is None else float(h.com_pos[0])
+        if self.ramp_left > 0.0:  # back from a standstill: the lean ramps in, no 2-step sprint
+            x_h *= 1.0 - self.ramp_left / cfg.standstill.resume_ramp_s
+            self.ramp_left = max(0.0, self.ramp_left - self.dt)
+        ev = hwr.step(transition, stance, self.dt, x_h)
+        if ev is not None:
+            events.append(
+                (
+                    ev.kind,
+                    {
+                        "step_index": ev.step_index,
+                        "stance": ev.stance,
+                        "step_length": ev.step_length,
+                        "t_ssp": self.t_ssp_est,
+                        "z_cl": self.z_cl_est,
+                        "autonomous": self.autonomous,
+                    },
+                )
+            )
+
+        # -- frontal: the pilot's own lateral motion (or the autonomous model) --------------
+        y_h, yd_h, f_h_y, width_h = self._frontal(h, transition, stance)
+        if self.jump_event:
+            self.jump_event = False
+            events.append(("info", {"pilot_jump": True, "jumps": self.pilot_jumps}))
+
+        # -- scaling, bilateral law, foothold -----------------------------------------------
+        out = self._outputs(tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition)
+        if self.autonomous and hwr.phase == Phase.DSP and self._at_rest():
+            out.reference = out.reference.replace(
+                flags=out.reference.flags | ReferenceFlags.STANDSTILL
+            )
+        out.events = events + out.events
+        self.last_tick = tick
+        return out
+
+    # -- pieces ---------------------------------------------------------------------------------
+    def _update_fit(self, h: HumanState | None, fresh: bool, stance: int, transition: int) -> None:
+        st = self.cfg.step_timing
+        if self.autonomous or not fresh or h is None:
+            return
+        t_phase = 0.0 if transition == D2S else self.hwr.t + self.dt
+        self.fit.add(t_phase, float(h.foot_pos[1 - stance, 2]))
+        self.swing_ticks += 1
+        if self.fit.n >= st.min_samples and self.swing_ticks % st.refit_every == 0:
+            fit = self.fit.refit()
+            if fit is not None:
+                touchdown = self.fit.predicted_touchdown(self.contact_z)
+                if touchdown is not None and math.isfinite(touchdown):
+                    self.t_ssp_est = min(max(touchdown, st.t_ssp_min), st.t_ssp_max)
+                self.z_cl_est = fit.z_cl
+        # the SSP lasts at least as long as it has so far
+        self.t_ssp_est = max(self.t_ssp_est, t_phase + self.dt)
+
+    def _enter_autonomous(self) -> None:
+        self.autonomous = True
+        h, hwr, cfg = self.human, self.hwr, self.cfg
+        fc = cfg.foothold
+        limits = (fc.min_width, fc.max_width)
+        st = hwr.stance
+        width_h = cfg.human.foot_width
+        if h is not None:
+            width_h = abs(float(h.foot_pos[0, 1] - h.foot_pos[1, 1])) or width_h
+        robot = self.robot if self._robot_ok else None
+        if robot is not None:  # the robot's own frontal H-LIP, from its measured state
+            width = cfg.robot_model.foot_width if fc.width_source == "robot" else width_h
+            if fc.width_source != "robot":
+                width *= self.scaling.length
+            self.frontal.start(
+                self.omega_r,
+                True,
+                float(robot.com_pos[1]),
+                float(robot.com_vel[1]),
+                float(robot.foot_pos[st, 1]),
+                float(robot.foot_pos[1 - st, 1]),
+                hwr.phase,
+                min(max(width, fc.min_width), fc.max_width),
+                limits,
+            )
+        elif h is not None:  # the pilot's, in the HMI frame (an exact model)
+            self.frontal.start(
+                self.omega_h,
+                False,
+                float(h.com_pos[1]),
+                float(h.com_vel[1]),
+                float(h.foot_pos[st, 1]),
+                float(h.foot_pos[1 - st, 1]),
+                hwr.phase,
+                width_h,
+                (limits[0] / self.scaling.length, limits[1] / self.scaling.length),
+            )
+        else:
+            self.frontal.start(
+                self.omega_h, False, 0.0, 0.0, 0.0, 0.0, hwr.phase, width_h, (0.0, 1.0)
+            )
+        self.width_h = width_h
+        # Whole ticks, so the autonomous phases last exactly what the plans assume and
+        # the deadbeat (sagittal) and the two-step plan (frontal) land exactly at rest.
+        dt = self.dt
+        self.t_ssp_est = max(round(self.t_ssp_est / dt), round(hwr.t / dt) + 1) * dt
+        self.t_dsp_est = max(round(self.t_dsp_est / dt), 1) * dt
+        if hwr.phase == Phase.SSP:
+            hwr.t_ssp, hwr.t_dsp = self.t_ssp_est, self.t_dsp_est
+
+    def _leave_autonomous(self) -> None:
+        self.autonomous = False
+        self.dsp_valid = False
+        h = self.human
+        if h is not None and self.frontal.active:
+            y_eq, yd_eq, _ = self._frontal_model_output()
+            self.blend_dy = y_eq - float(h.com_pos[1])
+            self.blend_dyd = yd_eq - float(h.com_vel[1])
+            self.blend_left = self.cfg.standstill.resume_blend_s
+        self.ramp_left = self.cfg.standstill.resume_ramp_s
+        self.frontal.active = False
+
+    def _at_rest(self) -> bool:
+        tol = self.cfg.standstill.rest_tolerance
+        return abs(self.hwr.xd) < tol and (not self.frontal.active or self.frontal.settled)
+
+    def _frontal_model_output(self) -> tuple[float, float, float]:
+        """The autonomous frontal model as pilot-frame (y, yd, F) (scaled back, if robot)."""
+        fm = self.frontal
+        ssp = self.hwr.phase == Phase.SSP and not fm.settled
+        if not fm.robot_frame:
+            f = self.cfg.human.mass * self.omega_h**2 * fm.y if ssp else 0.0
+            return fm.world_y, fm.yd, f
+        sc = self.scaling
+        oy = self.origin[1] if self.origin is not None else self.cfg.scaling.origin_y
+        f_r = self.cfg.robot_model.mass * self.omega_r**2 * fm.y if ssp else 0.0
+        return (fm.world_y - oy) / sc.length, fm.yd / sc.velocity, f_r / self.law.force_scale
+
+    def _autonomous_phase(self) -> tuple[int, int]:
+        hwr = self.hwr
+        half = 0.5 * self.dt
+        if hwr.phase == Phase.SSP:
+            if hwr.t + self.dt >= self.t_ssp_est - half:
+                return S2D, 1 - hwr.stance
+        elif not self._at_rest() and hwr.t + self.dt >= self.t_dsp_est - half:
+            return D2S, hwr.stance  # the newest foot (the DSP stance) carries the SSP
+        return NONE, hwr.stance
+
+    def _frontal(self, h: HumanState | None, transition: int, stance: int):
+        hwr = self.hwr
+        if self.frontal.active:
+            fm = self.frontal
+            fm.tick(hwr.phase, transition, self.dt)
+            robot = self.robot if self._robot_ok else None
+            if transition == D2S and fm.robot_frame and robot is not None:
+                # re-start each SSP from the robot as measured: plans stay closed loop
+                fm.reset_state(
+                    float(robot.com_pos[1]),
+                    float(robot.com_vel[1]),
+                    float(robot.foot_pos[hwr.stance, 1]),
+                    hwr.phase,
+                )
+                fm.other_y = float(robot.foot_pos[1 - hwr.stance, 1])
+            if hwr.phase == Phase.SSP:
+                fm.plan(hwr.stance, self.t_ssp_est - hwr.t, self.t_ssp_est, self.t_dsp_est)
+            y_eq, yd_eq, f_eq = self._frontal_model_output()
+            self.prev_y = None  # the resume blend takes over from here
+            return y_eq, yd_eq, f_eq, self.width_h
+        if h is None:
+            return 0.0, 0.0, 0.0, self.cfg.human.foot_width
+        y_h, yd_h = float(h.com_pos[1]), float(h.com_vel[1])
+        if self.cfg.bilateral.frontal_force_source == "force_plate":
+            f_h = float(h.wrench[1])
+        else:  # LIP: m_H w_H^2 (y_H - CoP_y)
+            f_h = self.cfg.human.mass * self.omega_h**2 * (y_h - float(h.cop[1]))
+        ss = self.cfg.standstill
+        prev = self.prev_y
+        if prev is not None and self.blend_left <= 0.0 and abs(y_h - prev[0]) > ss.pilot_jump_m:
+            # no body moves this far in a tick: a glitch or a reset of the pilot's data.
+            # Count it and blend from where the reference was, as after a standstill.
+            self.pilot_jumps += 1
+            self.blend_dy = prev[0] - y_h
+            self.blend_dyd = prev[1] - yd_h
+            self.blend_left = ss.resume_blend_s
+            self.jump_event = True
+        if self.blend_left > 0.0:
+            w = self.blend_left / ss.resume_blend_s
+            y_h += w * self.blend_dy
+            yd_h += w * self.blend_dyd
+            self.blend_left = max(0.0, self.blend_left - self.dt)
+        self.prev_y = (y_h, yd_h)
+        width = abs(float(h.foot_pos[0, 1] - h.foot_pos[1, 1]))
+        return y_h, yd_h, f_h, width
+
+    def _outputs(self, tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition):
+        cfg = self.cfg
+        hwr, sc, law, bl = self.hwr, self.scaling, self.law, cfg.bilateral
+        ox, oy = (
+            self.origin if self.origin is not None else (cfg.scaling.origin_x, cfg.scaling.origin_y)
+        )
+        # robot 2D LIP reference (world): scaled HWR sagittal, scaled pilot frontal
+        com_x = ox + sc.pos(hwr.world_x)
+        com_y = oy + sc.pos(y_h)
+        vx = sc.vel(hwr.xd)
+        vy = sc.vel(yd_h)
+        f_h_x = cfg.human.mass * hwr.xdd  # HWR horizontal force m_H xdd (Eq. 1)
+        # the CoP the nominal (scaled) force implies: p = c - F h_R / (m_R g)
+        k_cop = cfg.robot_model.lip_height / (cfg.robot_model.mass * cfg.g)
+        # the pilot side of the law: the HWR / pilot as DESIGN 8 writes it ("pilot"), or
+        # the robot reference built from them ("reference"); equal under dcm scaling
+        if bl.compare_to == "reference":
+            ndcm_hx = sc.robot_ndcm(com_x - ox, vx)
+            ndcm_hy = sc.robot_ndcm(com_y - oy, vy)
+            to_human = (sc.h_h * sc.omega_h) / (sc.h_r * sc.omega_r)
+            xd_hx, xd_hy = vx * to_human, vy * to_human
+        else:
+            ndcm_hx = sc.human_ndcm(hwr.world_x, hwr.xd)
+            ndcm_hy = sc.human_ndcm(y_h, yd_h)
+            xd_hx, xd_hy = hwr.xd, yd_h
+        flags = 0
+        robot = self.robot if robot_ok else None
+        if robot is None:
+            flags |= ReferenceFlags.ROBOT_STALE
+            ndcm_rx = ndcm_ry = None
+        else:
+            ndcm_rx = sc.robot_ndcm(float(robot.com_pos[0]) - ox, float(robot.com_vel[0]))
+            ndcm_ry = sc.robot_ndcm(float(robot.com_pos[1]) - oy, float(robot.com_vel[1]))
+        fx_nom = law.force_scale * f_h_x
+        fy_nom = law.force_scale * f_h_y
+        fx = law.robot_force(f_h_x, ndcm_hx, ndcm_rx, bl.k_sagittal)
+        fy = law.robot_force(f_h_y, ndcm_hy, ndcm_ry, bl.k_frontal)
+
+        # haptic force on the pilot: sagittal against the HWR, frontal against the pilot
+        hx = hy = 0.0
+        hflags = 0
+        if robot is not None and not self.autonomous:
+            hx = (
+                bl.haptic_sign_x
+                * bl.haptic_gain_sagittal
+                * law.haptic_force(float(robot.com_vel[0]), xd_hx)
+            )
+            hy = (
+                bl.haptic_sign_y
+                * bl.haptic_gain_frontal
+                * law.haptic_force(float(robot.com_vel[1]), xd_hy)
+            )
+        if self.stale or self.human is None:
+            hflags |= HapticFlags.STALE
+        hx, bad_x = saturate(hx, bl.haptic_limit_x)
+        hy, bad_y = saturate(hy, bl.haptic_limit_y)
+        if bad_x or bad_y:
+            hflags |= HapticFlags.FAULT
+
+        foothold = self._foothold(robot, ox, oy, width_h, transition)
+        if self.stale:
+            flags |= ReferenceFlags.PILOT_STALE
+        phase_len = self.t_ssp_est if hwr.phase == Phase.SSP else self.t_dsp_est
+        s = min(max(hwr.t / phase_len, 0.0), 1.0) if phase_len > 0 else 1.0
+        values = (com_x, com_y, vx, vy, fx, fy, foothold[0], foothold[1], hwr.x, hwr.xd)
+        if not all(math.isfinite(v) for v in values):  # never let a NaN reach the robot
+            return self._hold_last(tick, t)
+        self.n_out += 1
+        ref = Reference(
+            seq=self.n_out,
+            tick=tick,
+            t=t,
+            phase=hwr.phase,
+            stance=hwr.stance,
+            s=s,
+            step_index=hwr.step_index,
+            hwr_state=np.array([hwr.x, hwr.xd]),
+            hwr_target=np.array([hwr.x_star, hwr.xd_star]),
+            com_pos=np.array([com_x, com_y, cfg.robot_model.lip_height]),
+            com_vel=np.array([vx, vy, 0.0]),
+            cop=np.array([com_x - k_cop * fx_nom, com_y - k_cop * fy_nom]),
+            force_ff=np.array([fx, fy]),
+            torso_rpy=np.zeros(3),
+            foothold=foothold.copy(),
+            t_ssp=self.t_ssp_est,
+            t_dsp=self.t_dsp_est,
+            z_cl=self.z_cl_est,
+            flags=flags,
+        )
+        haptic = HapticCommand(
+            seq=self.n_out,
+            tick=tick,
+            t=t,
+            force=np.array([hx, hy]),
+            limits=np.array([bl.haptic_limit_x, bl.haptic_limit_y]),
+            flags=hflags,
+        )
+        self.last_valid = ref
+        self.holding = False
+        return ReferenceOutput(ref, haptic)
+
+    def _hold_last(self, tick: int, t: float) -> ReferenceOutput:
+        """A non-finite result (it should not happen): hold the last valid Reference,
+        zero haptic force with the FAULT flag, and report it; nothing raises into a loop."""
+        self.n_out += 1
+        self.nonfinite += 1
+        last = self.last_valid if self.last_valid is not None else Reference()
+        ref = last.replace(seq=self.n_out, tick=tick, t=t, flags=last.flags)
+        bl = self.cfg.bilateral
+        haptic = HapticCommand(
+            seq=self.n_out,
+            tick=tick,
+            t=t,
+            limits=np.array([bl.haptic_limit_x, bl.haptic_limit_y]),
+            flags=HapticFlags.FAULT,
+        )
+        events = [] if self.holding else [("fault", {"reason": "non-finite reference"})]
+        self.holding = True  # one event per episode, not one per tick
+        return ReferenceOutput(ref, haptic, events)
+
+    def _foothold(self, robot, ox, oy, width_h, transition) -> np.ndarray:
+        """Next swing-foot touchdown (world x, y); planned in SSP, held in DSP."""
+        hwr, sc, fc = self.hwr, self.scaling, self.cfg.foothold
+        if hwr.phase != Phase.SSP and self.foothold_set:
+            return self.foothold
+        stance = hwr.stance
+        remaining = self.t_ssp_est - hwr.t
+        if fc.width_source == "robot":
+            width_r = self.cfg.robot_model.foot_width
+        else:
+            width_r = sc.length * width_h
+        scaled_next = sc.length * hwr.next_step_dcm()
+        if robot is not None:
+            foot = robot.foot_pos[stance]
+            x_rel = float(robot.com_pos[0] - foot[0])
+            y_rel = float(robot.com_pos[1] - foot[1])
+            dx = sagittal_step(
+                x_rel,
+                float(robot.com_vel[0]),
+                remaining,
+                self.omega_r,
+                self.t_dsp_est,
+                scaled_next,
+                self.max_step,
+            )
+            dy = lateral_step(
+                y_rel,
+                float(robot.com_vel[1]),
+                remaining,
+                stance,
+                self.omega_r,
+                self.t_ssp_est,
+                self.t_dsp_est,
+                width_r,
+                fc.lateral_gain,
+                fc.min_width,
+                fc.max_width,
+            )
+            if self.frontal.active and self.frontal.robot_frame:
+                dy = self.frontal.foot_y + self.frontal.step - float(foot[1])  # its plan
+            self.foothold[:] = (float(foot[0]) + dx, float(foot[1]) + dy)
+        else:  # no robot state: the scaled HWR's own footstep, scaled pilot width
+            side = -1.0 if stance == LEFT else 1.0
+            y = oy + side * 0.5 * width_r
+            if self.frontal.active and not self.frontal.robot_frame:
+                y = oy + sc.pos(self.frontal.foot_y + self.frontal.step)
+            self.foothold[:] = (ox + sc.pos(hwr.stance_world + hwr.step_length), y)
+        self.foothold_set = hwr.phase == Phase.SSP or self.foothold_set
+        return self.foothold

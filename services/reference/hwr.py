@@ -1,0 +1,130 @@
+"""The human walking reference (HWR): Algorithm 1 of the paper, one call per tick.
+
+An H-LIP with the pilot's omega_H whose phase follows the pilot's (or, when the pilot
+is stale, its own clock). On a phase change the current state is the pre-impact state
+(x^-, xd^-); SSP -> DSP applies Eq. 2a, DSP -> SSP applies Eq. 2b with the step length
+the deadbeat controller chose during the SSP. In SSP the state flows by Eq. 3a, the
+target x* follows the pilot (Eq. 4, H-LIP form), the pre-impact state is predicted at
+the current T_SSP estimate and the step length recomputed (Eq. 6); in DSP the state
+flows by Eq. 3b and the step length stays as it was at touchdown (the foot is down).
+
+The HWR also keeps its world position: the world x of its stance foot is the sum of its
+step lengths, so the world CoM is continuous across every reset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from common import lip
+from common.messages import LEFT, Phase
+
+from .phase import D2S, NONE, S2D
+
+
+@dataclass
+class HwrEvent:
+    kind: str  # "touchdown" (S2D) or "step_start" (D2S)
+    step_index: int
+    stance: int
+    step_length: float
+    x_minus: float
+    xd_minus: float
+
+
+class HumanWalkingReference:
+    def __init__(self, omega: float, t_ssp: float, t_dsp: float) -> None:
+        self.omega = omega
+        self.t_ssp = t_ssp  # current estimates (updated by the caller each tick)
+        self.t_dsp = t_dsp
+        self.reset()
+
+    def reset(self, x: float = 0.0, xd: float = 0.0) -> None:
+        """Standing: DSP, at rest over its stance foot (Algorithm 1's initialisation)."""
+        self.phase = Phase.DSP
+        self.stance = LEFT
+        self.t = 0.0  # time in the current phase
+        self.x, self.xd = x, xd  # relative to the stance foot
+        self.x_plus, self.xd_plus = x, xd  # state at the start of the phase
+        self.x_minus, self.xd_minus = x, xd  # last pre-impact / pre-reset state
+        self.x_star, self.xd_star = 0.0, 0.0  # target pre-impact state (Eq. 4)
+        self.x_pred, self.xd_pred = x, xd  # predicted pre-impact state (SSP)
+        self.step_length = 0.0  # u_k: planned in SSP, fixed at touchdown
+        self.stance_world = 0.0  # world x of the stance foot
+        self.step_index = 0
+
+    @property
+    def world_x(self) -> float:
+        return self.stance_world + self.x
+
+    @property
+    def xdd(self) -> float:
+        """CoM acceleration of the H-LIP now (Eq. 1)."""  # Eq. 1
+        return self.omega * self.omega * self.x if self.phase == Phase.SSP else 0.0
+
+    def update_target(self, x_h: float) -> None:
+        """x* from the pilot's CoM along the HMI (Eq. 4, H-LIP form)."""
+        self.x_star, self.xd_star = lip.p1_target_hlip(x_h, self.omega, self.t_ssp, self.t_dsp)
+
+    def step(self, transition: int, stance: int, dt: float, x_h: float) -> HwrEvent | None:
+        """Advance one tick. ``transition`` is NONE, S2D or D2S (see phase.py)."""
+        # Flow to now in the current phase, so a phase lasts (ticks between changes) * dt.
+        self.t += dt
+        self._flow()
+        if transition != NONE:
+            self.x_minus, self.xd_minus = self.x, self.xd  # Algorithm 1, line 3
+            if transition == S2D:
+                self.x_plus, self.xd_plus = lip.reset_s2d(self.x, self.xd)  # Eq. 2a
+                self.phase = Phase.DSP
+                kind = "touchdown"
+            else:
+                self.x_plus, self.xd_plus = lip.reset_d2s(  # Eq. 2b
+                    self.x, self.xd, self.step_length
+                )
+                self.stance_world += self.step_length
+                self.phase = Phase.SSP
+                self.step_index += 1
+                kind = "step_start"
+            self.stance = stance
+            self.x, self.xd = self.x_plus, self.xd_plus
+            self.t = 0.0
+            event = HwrEvent(
+                kind, self.step_index, stance, self.step_length, self.x_minus, self.xd_minus
+            )
+            if transition == D2S:
+                self._plan(x_h)
+            return event
+        if self.phase == Phase.SSP:
+            self._plan(x_h)
+        return None
+
+    def _flow(self) -> None:
+        if self.phase == Phase.SSP:
+            self.x, self.xd = lip.ssp_flow(self.x_plus, self.xd_plus, self.omega, self.t)  # Eq. 3a
+        else:
+            self.x, self.xd = lip.dsp_flow(self.x_plus, self.xd_plus, self.t)  # Eq. 3b
+
+    def _plan(self, x_h: float) -> None:
+        """SSP: target (Eq. 4), predicted pre-impact state (Eq. 3a), step length (Eq. 6)."""
+        self.update_target(x_h)
+        t_end = max(self.t_ssp, self.t)
+        self.x_pred, self.xd_pred = lip.ssp_flow(self.x_plus, self.xd_plus, self.omega, t_end)
+        self.step_length = lip.deadbeat_step(
+            self.x_pred,
+            self.xd_pred,
+            self.x_star,
+            self.xd_star,
+            self.omega,
+            self.t_ssp,
+            self.t_dsp,
+        )
+
+    def next_step_dcm(self) -> float:
+        """DCM relative to the next stance foot at the start of the next SSP (predicted)."""
+        if self.phase == Phase.SSP:
+            x, xd = self.x_pred, self.xd_pred
+            x, xd = lip.dsp_flow(x, xd, self.t_dsp)
+        else:
+            x, xd = lip.dsp_flow(self.x_plus, self.xd_plus, max(self.t_dsp, self.t))
+        x, xd = lip.reset_d2s(x, xd, self.step_length)
+        return lip.dcm(x, xd, self.omega)

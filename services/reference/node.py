@@ -1,0 +1,159 @@
+"""ReferenceNode: the reference core wired to Zenoh (DESIGN sections 3, 5 and 8).
+
+lockstep: the loop is driven by HumanState ticks. At tick k it waits HumanState(k) and
+RobotState(k - 1), steps the core and publishes Reference(k) and HapticCommand(k). If the
+pilot's HumanState does not come within the lockstep timeout (a fault, reported by the
+input), the node stops waiting for it: each tick then takes HumanState(k) only if it is
+already there, the core sees the pilot go stale after ``standstill.stale_timeout_s`` of
+simulated time and brings the robot to rest, and a HumanState of the current tick puts
+it back in step. A missing RobotState is waited for (the robot side owns time).
+
+realtime: paced at 1/dt; each tick takes the newest HumanState and RobotState (or none),
+the core holds the last ones and declares the pilot stale after 50 ms without data.
+
+ctl ops: reset {tick}, standstill {on}, info. Events: step_start, touchdown, pilot_stale,
+pilot_resumed (from the core), fault (lockstep timeouts, from the inputs).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from common.messages import HumanState, RobotState
+from common.node import LockstepTimeout, Node, Pacer
+
+from .config import ReferenceConfig
+from .core import ReferenceCore, ReferenceOutput
+
+
+class ReferenceNode(Node):
+    SERVICE = "reference"
+
+    def __init__(self, cfg: ReferenceConfig, session: Any = None) -> None:
+        self.core = ReferenceCore(cfg)  # bad config fails before any Zenoh
+        super().__init__(self.SERVICE, cfg, session=session)
+        self.cfg: ReferenceConfig = cfg
+        self.ref_pub = self.publisher(self.keys.reference, qos="control")
+        self.haptic_pub = self.publisher(self.keys.haptic, qos="control")
+        if self.lockstep:
+            self.human_in = self.lockstep_input(self.keys.human_state, HumanState)
+            self.robot_in = self.lockstep_input(self.keys.robot_state, RobotState)
+            # Read without blocking while the pilot is lost (a ring of one, decoded on poll).
+            self.human_probe = self.latest_input(self.keys.human_state, HumanState)
+        else:
+            self.human_in = self.latest_input(self.keys.human_state, HumanState)
+            self.robot_in = self.latest_input(self.keys.robot_state, RobotState)
+        self.tick = 0
+        self.pilot_lost = False  # lockstep: stopped waiting for the pilot
+        self.last_output: ReferenceOutput | None = None
+
+    # -- loop -------------------------------------------------------------------------
+    def loop(self) -> None:
+        self.set_state("active")
+        if self.lockstep:
+            self._loop_lockstep()
+        else:
+            self._loop_realtime()
+
+    def _publish(self, out: ReferenceOutput) -> None:
+        self.ref_pub.put(out.reference)
+        self.haptic_pub.put(out.haptic)
+        ref = out.reference
+        for kind, payload in out.events:
+            self.event(kind, tick=ref.tick, t=ref.t, **payload)
+            if kind == "pilot_stale":
+                self.set_state("degraded")
+            elif kind == "pilot_resumed" and self.state == "degraded":
+                self.set_state("active")
+        self.last_output = out
+
+    def _human_lockstep(self, tick: int) -> HumanState | None:
+        if self.pilot_lost:
+            msg = self.human_probe.poll()
+            if msg is None or msg.tick != tick:
+                return None
+            self.pilot_lost = False  # back in step: wait for the pilot again from k + 1
+            self.count("pilot_recovered")
+            return msg
+        timeout = None  # timing.lockstep_timeout_s
+        if self.human_in.received == 0:
+            timeout = self.cfg.lockstep.startup_timeout_s
+        try:
+            return self.human_in.wait_for(tick, timeout=timeout)
+        except LockstepTimeout:
+            if self.stopping.is_set():
+                raise
+            self.pilot_lost = True
+            self.count("pilot_lost")
+            return None
+
+    def _loop_lockstep(self) -> None:
+        clock = time.perf_counter
+        dt = self.cfg.timing.dt
+        while not self.stopping.is_set():
+            self.process_control()
+            tick = self.tick
+            lost = self.pilot_lost
+            human = None if lost else self._human_lockstep(tick)
+            while True:
+                try:
+                    robot = self.robot_in.wait_for(tick - 1)
+                    break
+                except LockstepTimeout:
+                    if self.stopping.is_set():
+                        return
+                    self.process_control()  # already a fault; keep waiting for the robot
+            if lost:  # after the robot's state: a returning pilot has had time to send
+                human = self._human_lockstep(tick)
+            t0 = clock()
+            out = self.core.step(human, robot, tick, tick * dt)
+            self.record_tick(clock() - t0)
+            self._publish(out)
+            self.tick = tick + 1
+
+    def _loop_realtime(self) -> None:
+        clock = time.perf_counter
+        pacer = Pacer(self.cfg.timing.dt)
+        start = time.monotonic()
+        while not self.stopping.is_set():
+            self.process_control()
+            pacer.wait()
+            t0 = clock()
+            human = self.human_in.poll()
+            robot = self.robot_in.poll()
+            out = self.core.step(human, robot, self.tick, time.monotonic() - start)
+            self.record_tick(clock() - t0)
+            self._publish(out)
+            self.tick += 1
+            self.counters["overruns"] = pacer.overruns
+
+    # -- control ------------------------------------------------------------------------
+    def handle_control(self, op: str, args: dict) -> dict:
+        core = self.core
+        if op == "reset":
+            core.reset()
+            self.tick = int(args.get("tick", 0))
+            self.pilot_lost = False
+            self.event("reset", tick=self.tick)
+            return {"tick": self.tick}
+        if op == "standstill":
+            on = bool(args.get("on", True))
+            core.request_standstill(on)
+            self.event("info", tick=self.tick, standstill=on)
+            return {"standstill": on}
+        if op == "info":
+            hwr = core.hwr
+            return {
+                "tick": self.tick,
+                "phase": hwr.phase,
+                "step_index": hwr.step_index,
+                "hwr_world_x": hwr.world_x,
+                "t_ssp": core.t_ssp_est,
+                "t_dsp": core.t_dsp_est,
+                "z_cl": core.z_cl_est,
+                "stale": core.stale,
+                "autonomous": core.autonomous,
+                "pilot_lost": self.pilot_lost,
+            }
+        raise ValueError(f"unknown op {op!r}; allowed: reset, standstill, info, status")

@@ -1,0 +1,183 @@
+"""ReferenceNode over a real Zenoh router: lockstep ticks, realtime staleness, control."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from common.config import ServiceConfig
+from common.messages import Event, HapticCommand, Reference, ReferenceFlags, RobotState
+from common.node import Node, alive_services, control
+from services.reference.config import ReferenceConfig
+from services.reference.core import ReferenceCore
+from services.reference.node import ReferenceNode
+from tests.test_reference_core import ScriptedPilot
+
+pytestmark = pytest.mark.timeout(120)
+
+
+class Driver(Node):
+    """Plays the gateway (HumanState) and the sim (RobotState); listens to the outputs."""
+
+    SERVICE = "driver"
+
+    def __init__(self, cfg: ServiceConfig) -> None:
+        super().__init__(self.SERVICE, cfg)
+        self.human_pub = self.publisher(self.keys.human_state, qos="control")
+        self.robot_pub = self.publisher(self.keys.robot_state, qos="control")
+        self.refs = self.fifo_input(self.keys.reference, Reference, capacity=8192)
+        self.haptics = self.fifo_input(self.keys.haptic, HapticCommand, capacity=8192)
+        self.events = self.fifo_input(self.keys.events, Event)
+
+
+def wait_until(pred, timeout: float = 10.0, period: float = 0.0003) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(period)
+    return pred()
+
+
+def robot_state(tick: int, x: float) -> RobotState:
+    feet = np.array([[x, 0.126, 0.0], [x, -0.126, 0.0]])
+    return RobotState(tick=tick, com_pos=np.array([x, 0.0, 0.58]), foot_pos=feet)
+
+
+def test_lockstep_publishes_every_tick_and_matches_the_core(make_cfg):
+    cfg = make_cfg(ReferenceConfig)
+    node = ReferenceNode(cfg)
+    drv = Driver(make_cfg(ServiceConfig))
+    pilot = ScriptedPilot(x_h=0.1)
+    n = 700
+    try:
+        node.start()
+        assert wait_until(lambda: "reference" in alive_services(drv.session, drv.keys, 0.5))
+        got: dict[int, Reference] = {}
+        haptic: dict[int, HapticCommand] = {}
+
+        def collect() -> None:
+            for r in drv.refs.drain():
+                got[r.tick] = r
+            for h in drv.haptics.drain():
+                haptic[h.tick] = h
+
+        # tick 0 may race discovery: resend HumanState(0) until Reference(0) comes back
+        def first() -> bool:
+            drv.human_pub.put(pilot.state(0))
+            time.sleep(0.02)
+            collect()
+            return 0 in got
+
+        assert wait_until(first)
+        for k in range(1, n):
+            drv.robot_pub.put(robot_state(k - 1, 0.001 * (k - 1)))
+            drv.human_pub.put(pilot.state(k))
+            assert wait_until(lambda k=k: (collect(), k in got)[1], timeout=5.0), k
+        assert wait_until(lambda: (collect(), len(haptic) >= n)[1], timeout=5.0)
+        assert sorted(got) == list(range(n)) and sorted(haptic) == list(range(n))
+        # deterministic: the same inputs through the core in-process give the same output
+        core = ReferenceCore(ReferenceConfig())
+        for k in range(n):
+            robot = robot_state(k - 1, 0.001 * (k - 1)) if k > 0 else None
+            out = core.step(pilot.state(k), robot, k, k * 0.001)
+            assert out.reference == got[k].replace(seq=out.reference.seq), k
+        events = [e.kind for e in drv.events.drain()]
+        assert "step_start" in events and "touchdown" in events
+    finally:
+        node.stop()
+        node.join()
+        drv.close()
+
+
+def test_realtime_stale_pilot_raises_events_and_resumes(make_cfg):
+    cfg = make_cfg(ReferenceConfig)
+    cfg.timing.mode = "realtime"
+    node = ReferenceNode(cfg)
+    drv = Driver(make_cfg(ServiceConfig))
+    pilot = ScriptedPilot()
+    try:
+        node.start()
+        assert wait_until(lambda: "reference" in alive_services(drv.session, drv.keys, 0.5))
+
+        def feed(seconds: float, start: int) -> int:
+            k = start
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                drv.human_pub.put(pilot.state(k))
+                k += 1
+                time.sleep(0.001)
+            return k
+
+        k = feed(0.4, 0)
+        drv.events.drain()
+        time.sleep(0.3)  # no pilot data: stale after 50 ms
+        kinds = [e.kind for e in drv.events.drain()]
+        assert "pilot_stale" in kinds
+        refs = drv.refs.drain()
+        assert refs and refs[-1].flags & ReferenceFlags.PILOT_STALE
+        assert drv.haptics.drain()[-1].flags != 0
+        feed(0.3, k)
+        assert wait_until(lambda: "pilot_resumed" in [e.kind for e in drv.events.drain()], 3.0)
+        refs = drv.refs.drain()
+        assert refs and not refs[-1].flags & ReferenceFlags.PILOT_STALE
+        h = control(drv.session, drv.keys, "reference", "status")
+        assert h["ok"] and h["health"]["tick_p50_us"] > 0
+        info = control(drv.session, drv.keys, "reference", "info")
+        assert info["ok"] and info["tick"] > 500 and info["step_index"] >= 1
+        assert control(drv.session, drv.keys, "reference", "standstill", on=True)["ok"]
+        assert not control(drv.session, drv.keys, "reference", "bogus")["ok"]
+    finally:
+        node.stop()
+        node.join()
+        drv.close()
+
+
+def test_lockstep_pilot_lost_goes_on_with_the_robot_and_recovers(make_cfg):
+    cfg = make_cfg(ReferenceConfig)
+    cfg.timing.lockstep_timeout_s = 0.3
+    node = ReferenceNode(cfg)
+    drv = Driver(make_cfg(ServiceConfig))
+    pilot = ScriptedPilot(x_h=0.05)
+    got: dict[int, Reference] = {}
+    try:
+        node.start()
+        assert wait_until(lambda: "reference" in alive_services(drv.session, drv.keys, 0.5))
+
+        def collect() -> None:
+            for r in drv.refs.drain():
+                got[r.tick] = r
+
+        def first() -> bool:
+            drv.human_pub.put(pilot.state(0))
+            time.sleep(0.02)
+            collect()
+            return 0 in got
+
+        assert wait_until(first)
+        k = 1
+        for k in range(1, 400):  # both inputs, in step
+            drv.robot_pub.put(robot_state(k - 1, 0.0))
+            drv.human_pub.put(pilot.state(k))
+            assert wait_until(lambda k=k: (collect(), k in got)[1], timeout=5.0), k
+        for k in range(400, 2400):  # the pilot is gone: robot states only
+            drv.robot_pub.put(robot_state(k - 1, 0.0))
+            assert wait_until(lambda k=k: (collect(), k in got)[1], timeout=5.0), k
+        assert got[2399].flags & ReferenceFlags.PILOT_STALE
+        assert got[2399].flags & ReferenceFlags.STANDSTILL
+        kinds = [e.kind for e in drv.events.drain()]
+        assert "fault" in kinds and "pilot_stale" in kinds
+        for k in range(2400, 2500):  # the pilot is back, in step with the robot side
+            drv.human_pub.put(pilot.state(k))
+            time.sleep(0.002)
+            drv.robot_pub.put(robot_state(k - 1, 0.0))
+            assert wait_until(lambda k=k: (collect(), k in got)[1], timeout=5.0), k
+        assert not got[2499].flags & ReferenceFlags.PILOT_STALE
+        assert "pilot_resumed" in [e.kind for e in drv.events.drain()]
+        assert node.counters.get("pilot_lost") == 1 and node.counters.get("pilot_recovered") == 1
+    finally:
+        node.stop()
+        node.join()
+        drv.close()
