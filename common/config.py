@@ -99,6 +99,16 @@ class GaitConstants:
 
 
 @dataclass
+class RecordConfig:
+    """Recording copies of the 1 kHz streams (see docs/architecture.md, recording)."""
+
+    # Every publisher of a 1 kHz stream also puts one message in `every` (by tick) on
+    # tele/{robot}/rec/<key>, which is what the recorder and the launcher subscribe to.
+    # 1 records everything; 0 turns the copies off.
+    every: int = 5
+
+
+@dataclass
 class ServiceConfig:
     """Fields every service has. Service configs subclass this and add their own tables."""
 
@@ -110,6 +120,7 @@ class ServiceConfig:
     robot_model: RobotConstants = field(default_factory=RobotConstants)
     human: HumanConstants = field(default_factory=HumanConstants)
     gait: GaitConstants = field(default_factory=GaitConstants)
+    record: RecordConfig = field(default_factory=RecordConfig)
 
     @property
     def omega_robot(self) -> float:

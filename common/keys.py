@@ -60,6 +60,19 @@ class Keys:
     def ctl(self, service: str = "*") -> str:
         return f"{self.ns}/ctl/{service}"
 
+    def rec(self, key: str = "**") -> str:
+        """The recording copy of a 1 kHz key: ``tele/{robot}/rec/<key below the namespace>``."""
+        if key == "**":
+            return f"{self.ns}/rec/**"
+        if not key.startswith(self.ns + "/"):
+            raise ValueError(f"{key!r} is not under {self.ns}")
+        return f"{self.ns}/rec/{key[len(self.ns) + 1 :]}"
+
+    def unrec(self, key: str) -> str:
+        """The original key of a recording copy (other keys unchanged)."""
+        prefix = f"{self.ns}/rec/"
+        return f"{self.ns}/{key[len(prefix) :]}" if key.startswith(prefix) else key
+
     @property
     def everything(self) -> str:
         return f"{self.ns}/**"

@@ -113,21 +113,41 @@ _QOS["control_lockstep"] = {
 class Publisher:
     """A declared publisher of messages with a per-publisher sequence counter."""
 
-    def __init__(self, session: zenoh.Session, key: str, qos: str) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key: str,
+        qos: str,
+        record_key: str | None = None,
+        record_every: int = 0,
+    ) -> None:
         if qos not in _QOS:
             raise ValueError(f"qos {qos!r}: allowed values: control, event, bulk")
+        if record_every < 0:
+            raise ValueError(f"record.every must be >= 0, got {record_every}")
         self.key = key
         self._pub = session.declare_publisher(key, **_QOS[qos])
         self._seq = 0
         self.sent = 0
+        self._every = record_every
+        self._rec = (
+            session.declare_publisher(record_key, **_QOS["bulk"])
+            if record_key is not None and record_every > 0
+            else None
+        )
 
     def next_seq(self) -> int:
         self._seq += 1
         return self._seq
 
     def put(self, msg: Message) -> None:
-        self._pub.put(msg.to_bytes())
+        payload = msg.to_bytes()
+        self._pub.put(payload)
         self.sent += 1
+        if self._rec is not None:
+            n = msg.tick if msg.tick >= 0 else self.sent
+            if n % self._every == 0:
+                self._rec.put(payload)
 
     def put_bytes(self, payload: bytes) -> None:
         self._pub.put(payload)
@@ -135,6 +155,8 @@ class Publisher:
 
     def undeclare(self) -> None:
         self._pub.undeclare()
+        if self._rec is not None:
+            self._rec.undeclare()
 
 
 class Counters(dict):
@@ -292,6 +314,20 @@ class LockstepInput(_Input[M]):
             self._node.counters.add("dropped")
         return None
 
+    def poll_for(self, tick: int) -> M | None:
+        """The message of ``tick`` if it is already here, else None (never blocks or faults)."""
+        if tick < 0:
+            return None
+        msg = self._ahead.pop(tick, None)
+        if msg is not None:
+            return msg
+        found = None
+        while (sample := self._sub.try_recv()) is not None:
+            got = self._decode(sample)
+            if got is not None and found is None and self._file(got, tick) is not None:
+                found = got
+        return found
+
     def wait_for(self, tick: int, timeout: float | None = None) -> M | None:
         """The message of ``tick`` (None for tick < 0). Raises LockstepTimeout."""
         if tick < 0:
@@ -403,8 +439,8 @@ class Node:
         self.session = open_session(cfg.zenoh) if session is None else session
         self._inputs: list[_Input] = []
         self._publishers: list[Publisher] = []
-        self._events = self.publisher(self.keys.events, qos="event")
-        self._health = self.publisher(self.keys.health(name), qos="bulk")
+        self._events = self.publisher(self.keys.events, qos="event", record=False)
+        self._health = self.publisher(self.keys.health(name), qos="bulk", record=False)
         self._queryable = self.session.declare_queryable(
             self.keys.ctl(name), zenoh.handlers.FifoChannel(64)
         )
@@ -419,10 +455,12 @@ class Node:
         self._service_thread.start()
 
     # -- declarations -----------------------------------------------------------------
-    def publisher(self, key: str, qos: QoS = "control") -> Publisher:
+    def publisher(self, key: str, qos: QoS = "control", record: bool = True) -> Publisher:
+        """A publisher; ``record`` adds the decimated recording copy (1 kHz streams)."""
         if qos == "control" and self.lockstep:
             qos = "control_lockstep"  # type: ignore[assignment]
-        pub = Publisher(self.session, key, qos)
+        every = self.cfg.record.every if record and qos != "event" else 0
+        pub = Publisher(self.session, key, qos, self.keys.rec(key) if every else None, every)
         self._publishers.append(pub)
         return pub
 

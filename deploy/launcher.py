@@ -100,6 +100,18 @@ class Stack:
                     out.append(name)
         return out
 
+    def cpu_seconds(self) -> dict[str, float]:
+        """User + system CPU time of each running process so far (Linux /proc)."""
+        out = {}
+        tick = os.sysconf("SC_CLK_TCK")
+        for name, p in self.procs.items():
+            try:
+                fields = Path(f"/proc/{p.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            out[name] = (int(fields[11]) + int(fields[12])) / tick
+        return out
+
     def stop(self, grace: float = 5.0) -> dict[str, int]:
         """SIGTERM in waves; SIGKILL what is still there after ``grace``. Returns exit codes."""
         names = list(self.procs)
@@ -154,6 +166,7 @@ class RunResult:
     exit_codes: dict[str, int]
     events: list[dict[str, Any]]
     out: Path
+    cpu_s: dict[str, float] = field(default_factory=dict)
 
 
 def run_stack(
@@ -205,7 +218,7 @@ def run_stack(
         node = Node("launcher", cfg)
         watch = LivelinessWatch(node.session, node.keys)
         ev_in = node.fifo_input(node.keys.events, Event, capacity=65536)
-        state_in = node.latest_input(node.keys.robot_state, RobotState)
+        state_in = node.latest_input(node.keys.rec(node.keys.robot_state), RobotState)
         health_in = node.fifo_input(node.keys.health("*"), Health, capacity=4096)
         services = [s for s in specs if s.name != "router"]
         for spec in services:
@@ -280,6 +293,7 @@ def run_stack(
     finally:
         if progress:
             print()
+        cpu = stack.cpu_seconds()
         if node is not None:
             # Keep listening while the services stop: their last events matter.
             codes = stack.stop()
@@ -305,7 +319,7 @@ def run_stack(
     if bad_exit and ok:
         ok = False
         reason = f"non-zero exit codes: {bad_exit}"
-    return RunResult(ok, reason, wall, codes, events, out)
+    return RunResult(ok, reason, wall, codes, events, out, cpu)
 
 
 def _print_progress(state: Any, x0: float | None, wall: float, health: dict, dt: float) -> None:
@@ -347,6 +361,7 @@ def run_main(args: argparse.Namespace) -> int:
         wall_time_s=result.wall_time_s,
         exit_codes=result.exit_codes,
         reason=result.reason,
+        cpu_s=result.cpu_s,
     )
     print(f"report: {out / 'report.md'}")
     for key in ("distance_x_m", "final_x_m", "fell", "rtf", "sim_time_s"):

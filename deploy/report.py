@@ -176,6 +176,11 @@ def _dcm_errors(robot: Series | None, ref: Series | None, h: float, w: float) ->
 
 def _touchdown_sync(events: list[dict[str, Any]]) -> dict[str, float]:
     pilot = [e for e in events if e["kind"] == "touchdown" and e["source"] == "reference"]
+    # The reference names the foot that landed by the new stance side; the robot by side.
+    pilot = [
+        {**e, "payload": {"side": e["payload"].get("side", e["payload"].get("stance"))}}
+        for e in pilot
+    ]
     robot = [e for e in events if e["kind"] == "touchdown" and e["source"] in ("controller", "sim")]
     if not pilot or not robot:
         return {"p50": float("nan"), "p99": float("nan"), "n": 0}
@@ -412,6 +417,7 @@ def write_report(run: Path, **meta: Any) -> dict[str, Any]:
         "rtf": _rtf(by_kind.get("RobotState", [])),
         **metrics,
         "exit_codes": meta.get("exit_codes", {}),
+        "cpu_s": meta.get("cpu_s", {}),
         "end_reason": meta.get("reason", ""),
     }
     (run / "metrics.json").write_text(json.dumps(_json_clean(metrics), indent=2))
@@ -475,6 +481,11 @@ def _markdown(m: dict[str, Any], figures: list[str]) -> str:
             f"| controller tick p50 / p99 | {m['controller_tick_ms']['p50']:.3f} / "
             f"{m['controller_tick_ms']['p99']:.3f} ms |"
         )
+    if m.get("cpu_s"):
+        cpu = ", ".join(
+            f"{k} {v:.1f}" for k, v in sorted(m["cpu_s"].items(), key=lambda kv: -kv[1])
+        )
+        lines.append(f"| CPU seconds per process | {cpu} |")
     if m["segments"]:
         lines += ["", "| segment target | mean speed | from | to |", "|---|---|---|---|"]
         for s in m["segments"]:

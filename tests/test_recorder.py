@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.config import ServiceConfig
+from common.config import RecordConfig, ServiceConfig
 from common.messages import Event, RobotState
 from common.node import LivelinessWatch, Node, declare_publisher
 from common.recording import load_by_kind, read_records
@@ -34,26 +34,33 @@ def _wait(pred, timeout=10.0) -> bool:
 def test_records_json_with_schemas_and_decimates(make_cfg, tmp_path) -> None:
     path = tmp_path / "s.mcap"
     cfg = make_cfg(RecorderConfig)
-    cfg = dataclasses.replace(cfg, recorder=RecorderTable(path=str(path), decimate=4))
+    cfg = dataclasses.replace(cfg, recorder=RecorderTable(path=str(path)))
     rec = RecorderNode(cfg)
     rec.start()
-    src = Node("src", make_cfg(ServiceConfig))
+    src_cfg = make_cfg(ServiceConfig)
+    src = Node("src", dataclasses.replace(src_cfg, record=RecordConfig(every=4)))
     try:
         watch = LivelinessWatch(src.session, src.keys)
         assert _wait(lambda: "recorder" in watch.update())
         watch.undeclare()
         time.sleep(0.5)
-        state_pub = declare_publisher(src.session, src.keys.robot_state, "event")
+        state_pub = src.publisher(src.keys.robot_state, qos="control")
         for k in range(100):
             state_pub.put(RobotState(tick=k, t=k * 1e-3, qpos=np.full(17, k * 0.01)))
+            time.sleep(0.0005)
         src.event("touchdown", tick=42, side=1)
-        state_pub.put_bytes(b"garbage")
+        declare_publisher(src.session, src.keys.rec(src.keys.robot_state)).put_bytes(b"garbage")
         time.sleep(0.5)
     finally:
         rec.stop()
         assert rec.join(5.0)
         src.close()
     by_kind = load_by_kind(path)
+    from mcap.reader import make_reader as _mr
+
+    with path.open("rb") as fh:
+        topics = {c.topic for c in _mr(fh).get_summary().channels.values()}
+    assert "tele/tello/robot/state" in topics  # recorded on the original topic
     ticks = [m["tick"] for m in by_kind["RobotState"]]
     assert ticks == list(range(0, 100, 4))
     assert by_kind["RobotState"][1]["qpos"][0] == 0.04
@@ -86,7 +93,7 @@ def test_killed_recorder_leaves_a_readable_file(router_endpoint, tmp_path, make_
             "--set",
             f'recorder.path="{path}"',
             "--set",
-            "recorder.decimate=1",
+            "record.every=1",
             "--set",
             "recorder.chunk_kib=16",
         ],

@@ -233,3 +233,38 @@ def test_process_runs_n_ticks_and_exits_zero(zenoh_cfg, router_endpoint) -> None
             proc.terminate()
             proc.wait(5)
         client.close()
+
+
+def test_lost_controller_means_damping_not_a_frozen_robot(make_cfg, zenoh_cfg) -> None:
+    client = Client(zenoh_cfg)
+    cfg = sim_cfg(make_cfg)
+    cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, lockstep_timeout_s=0.3))
+    node = SimNode(cfg)
+    try:
+        time.sleep(0.3)
+        node.start()
+        for _ in range(50):
+            client.answer(client.next_state())
+        # The controller goes silent: after the timeout the sim damps on the wall clock.
+        t0 = time.monotonic()
+        seen = []
+        while time.monotonic() - t0 < 1.5:
+            seen.append(client.next_state().tick)
+        assert node.state == "degraded"
+        assert seen[-1] > 50 + 500, seen[-1]  # ~1 kHz of damped ticks after the 0.3 s timeout
+        assert node.counters["damped_ticks"] > 500
+        # The controller comes back: it answers the newest state and lockstep resumes.
+        while True:
+            st = client.next_state()
+            if not client.received:
+                break
+        client.answer(st)
+        nxt = client.next_state()
+        client.answer(nxt)
+        events = [e.kind for e in client.events.drain()]
+        assert "fault" in events and "recovered" in events
+        assert node.state == "active"
+    finally:
+        node.stop()
+        assert node.join(3.0)
+        client.close()

@@ -111,7 +111,9 @@ class NodeSettings:
     # lockstep: wait for Reference(k-1) ("lockstep", the whole stack) or use the newest one
     # ("latest", e.g. a controller and a sim without a reference service: it stands).
     reference_input: Literal["lockstep", "latest"] = "lockstep"
-    reference_timeout_s: float = 0.5  # lockstep: after this, hold the last reference
+    # lockstep: after this, hold the last reference. As long as the lockstep timeout, so a
+    # slow (not dead) reference never changes what the controller does: runs stay repeatable.
+    reference_timeout_s: float = 2.0
     state_timeout_s: float = 0.05  # realtime: no new RobotState within this -> count "late"
 
 

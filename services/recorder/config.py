@@ -8,9 +8,8 @@ from common.config import ServiceConfig
 @dataclass
 class RecorderTable:
     path: str = "runs/session.mcap"
-    # Keep one in `decimate` samples of each 1 kHz stream (events and health: all).
-    # 5 -> 200 Hz, enough for the report and video; 1 keeps everything.
-    decimate: int = 5
+    # The 1 kHz streams arrive as the publishers' recording copies (tele/{robot}/rec/**,
+    # one in `record.every` ticks, set in every service's config); events and health whole.
     chunk_kib: int = 256  # a killed recorder loses at most one chunk
     compression: str = "zstd"
 

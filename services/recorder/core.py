@@ -1,41 +1,17 @@
-"""What to record and how it looks: pure (no I/O)."""
+"""What the recorder keeps and how it looks: pure (no I/O)."""
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from common.keys import Keys
-from common.messages import BY_KIND, DecodeError, Message, decode_any, to_jsonable
+from common.messages import DecodeError, Message, decode_any, to_jsonable
 
 
-@dataclass
-class RecordPolicy:
-    """Decimates the 1 kHz streams; keeps every event and health sample."""
-
-    keys: Keys
-    decimate: int = 5
-    _counts: dict[str, int] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if self.decimate < 1:
-            raise ValueError(f"recorder.decimate must be >= 1, got {self.decimate}")
-        k = self.keys
-        self.control_keys = {
-            k.human_state,
-            k.haptic,
-            k.reference,
-            k.robot_state,
-            k.motor_command,
-            k.controller_status,
-        }
-
-    def keep(self, key: str) -> bool:
-        if key not in self.control_keys:
-            return True
-        n = self._counts.get(key, 0)
-        self._counts[key] = n + 1
-        return n % self.decimate == 0
+def subscriptions(keys: Keys) -> tuple[str, ...]:
+    """Events and health whole; the 1 kHz streams through their recording copies."""
+    return (keys.events, keys.health("*"), keys.rec("**"))
 
 
 @dataclass(frozen=True)
@@ -46,12 +22,13 @@ class Converted:
     publish_time_ns: int
 
 
-def convert(key: str, payload: bytes) -> Converted:
-    """A wire message as recorded JSON. Raises DecodeError for anything else."""
+def convert(keys: Keys, key: str, payload: bytes) -> Converted:
+    """A wire message as recorded JSON, on its original topic. Raises DecodeError."""
     msg: Message = decode_any(payload)
     data = json.dumps(to_jsonable(msg), separators=(",", ":")).encode()
-    return Converted(topic=key, kind=msg.KIND, data=data, publish_time_ns=int(msg.t * 1e9))
+    return Converted(
+        topic=keys.unrec(key), kind=msg.KIND, data=data, publish_time_ns=int(msg.t * 1e9)
+    )
 
 
-KINDS = tuple(BY_KIND)
-__all__ = ["KINDS", "Converted", "DecodeError", "RecordPolicy", "convert"]
+__all__ = ["Converted", "DecodeError", "convert", "subscriptions"]

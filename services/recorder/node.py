@@ -1,4 +1,8 @@
-"""Recorder node: subscribes tele/{robot}/** and writes an MCAP file."""
+"""Recorder node: writes the session to an MCAP file.
+
+It subscribes to events, health and the publishers' recording copies of the 1 kHz streams
+(tele/{robot}/rec/**, see common/node.py) and records each on its original topic.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +16,7 @@ from common.messages import BY_KIND, DecodeError
 from common.node import Node, Subscription
 from common.recording import MESSAGE_ENCODING, SCHEMA_ENCODING, json_schema
 from services.recorder.config import RecorderConfig
-from services.recorder.core import RecordPolicy, convert
+from services.recorder.core import convert, subscriptions
 
 
 class _FlushingFile:
@@ -41,7 +45,6 @@ class RecorderNode(Node):
         rc = cfg.recorder
         self.path = Path(rc.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.policy = RecordPolicy(self.keys, rc.decimate)
         self._file = _FlushingFile(self.path)
         compression = {
             "zstd": CompressionType.ZSTD,
@@ -61,7 +64,9 @@ class RecorderNode(Node):
             for kind, cls in BY_KIND.items()
         }
         self._channels: dict[tuple[str, str], int] = {}
-        self.sub = Subscription(self.session, self.keys.everything, capacity=65536)
+        self.subs = [
+            Subscription(self.session, key, capacity=65536) for key in subscriptions(self.keys)
+        ]
         self.written = 0
 
     def _channel(self, topic: str, kind: str) -> int:
@@ -75,12 +80,12 @@ class RecorderNode(Node):
 
     def _write_pending(self) -> int:
         n = 0
-        for key, payload in self.sub.drain_raw():
+        for key, payload in (item for sub in self.subs for item in sub.drain_raw()):
             n += 1
-            if not payload or not self.policy.keep(key):
+            if not payload:
                 continue
             try:
-                rec = convert(key, payload)
+                rec = convert(self.keys, key, payload)
             except DecodeError:
                 self.count("rejected")
                 continue
@@ -112,5 +117,7 @@ class RecorderNode(Node):
 
     def on_stop(self) -> None:
         self._write_pending()
+        for sub in self.subs:
+            sub.undeclare()
         self.writer.finish()
         self._file.close()

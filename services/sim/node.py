@@ -84,7 +84,13 @@ class SimNode(Node):
             except LockstepTimeout:
                 if self.stopping.is_set():
                     return
-                continue  # already a fault (Event + Health); republish and keep waiting
+                # Already a fault (Event + Health). Before the first command this is the
+                # stack starting: republish and wait. After it, a dead controller must
+                # leave a safe robot, not a frozen one: damp on the wall clock until
+                # commands return.
+                if self.steps > 0:
+                    self._damp_until_commanded()
+                continue
             if self.state == "faulted":
                 self.set_state("active")
                 self.event("recovered", tick=tick, key=self.keys.motor_command)
@@ -92,6 +98,33 @@ class SimNode(Node):
             self.core.step(cmd)
             self.steps += 1
             self.record_tick(clock() - t0)
+
+    def _damp_until_commanded(self) -> None:
+        """Lockstep fallback: joint damping paced at 1 kHz, until MotorCommand(k) arrives."""
+        pacer = Pacer(self.cfg.timing.dt)
+        self.set_state("degraded")
+        damped = 0
+        while not self.stopping.is_set():
+            self.process_control()
+            self._publish_events()
+            cmd = self.cmd_in.poll_for(self.core.tick)
+            if cmd is not None:
+                self.event("recovered", tick=self.core.tick, t=self.core.tick * self.core.dt,
+                           key=self.keys.motor_command, damped_ticks=damped)  # fmt: skip
+                self.set_state("active")
+                self.core.step(cmd)
+                self.steps += 1
+                return
+            if self._done():
+                self.stopping.set()
+                return
+            if not self.paused:
+                self.core.step(None)  # None = joint damping (the motor model's safe state)
+                self.steps += 1
+                damped += 1
+                self.count("damped_ticks")
+                self._publish_state()
+            pacer.wait()
 
     def _loop_realtime(self) -> None:
         clock = time.perf_counter
