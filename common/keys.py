@@ -32,6 +32,11 @@ class Keys:
         return f"{self.ns}/human/haptic"
 
     @property
+    def haptic_sent(self) -> str:
+        """What the gateway actually sent to the HMI (after its safety filter)."""
+        return f"{self.ns}/human/haptic_sent"
+
+    @property
     def reference(self) -> str:
         return f"{self.ns}/reference"
 

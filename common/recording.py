@@ -87,10 +87,12 @@ def read_records(path: str | Path) -> Iterator[Record]:
 def load_by_kind(path: str | Path) -> dict[str, list[dict[str, Any]]]:
     """Messages grouped by kind (HumanState, RobotState, ...), each a JSON dict.
 
-    Each dict also holds ``_log_ns``, the recorder's wall-clock receive time.
+    Each dict also holds ``_log_ns``, the recorder's wall-clock receive time, and
+    ``_topic``, the key it was published on.
     """
     out: dict[str, list[dict[str, Any]]] = {kind: [] for kind in BY_KIND}
     for rec in read_records(path):
         rec.data["_log_ns"] = rec.log_time_ns
+        rec.data["_topic"] = rec.topic
         out.setdefault(rec.kind, []).append(rec.data)
     return out

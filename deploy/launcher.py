@@ -177,6 +177,7 @@ def run_stack(
     start_timeout: float = 90.0,
     progress: bool = True,
     extra_env: Mapping[str, str] | None = None,
+    death_grace_s: float = 4.0,
 ) -> RunResult:
     """Run one scenario with the whole distributed stack; returns what happened."""
     from common.config import ServiceConfig, ZenohConfig
@@ -253,17 +254,16 @@ def run_stack(
             if dead:
                 reason = f"{dead[0]} exited unexpectedly"
                 print(f"\n{reason}:\n{stack.log_tail(dead[0])}", file=sys.stderr)
+                # Let the others react (fault events, the sim damping, the haptic force
+                # ramping to zero) and the recorder keep it, then stop them.
+                end_grace = time.monotonic() + death_grace_s
+                while time.monotonic() < end_grace and not stop.is_set():
+                    for ev in ev_in.drain():
+                        events.append(_event_dict(ev))
+                    time.sleep(0.05)
                 break
             for ev in ev_in.drain():
-                events.append(
-                    {
-                        "tick": ev.tick,
-                        "t": ev.t,
-                        "kind": ev.kind,
-                        "source": ev.source,
-                        "payload": ev.payload,
-                    }
-                )
+                events.append(_event_dict(ev))
                 if ev.kind == "scenario" and ev.payload.get("state") == "done":
                     done_at = time.monotonic()
                 if ev.kind == "fall" and done_at is None:
@@ -299,15 +299,7 @@ def run_stack(
             codes = stack.stop()
             with contextlib.suppress(Exception):
                 for ev in ev_in.drain():
-                    events.append(
-                        {
-                            "tick": ev.tick,
-                            "t": ev.t,
-                            "kind": ev.kind,
-                            "source": ev.source,
-                            "payload": ev.payload,
-                        }
-                    )
+                    events.append(_event_dict(ev))
             node.close()
         else:
             codes = stack.stop()
@@ -320,6 +312,10 @@ def run_stack(
         ok = False
         reason = f"non-zero exit codes: {bad_exit}"
     return RunResult(ok, reason, wall, codes, events, out, cpu)
+
+
+def _event_dict(ev: Any) -> dict[str, Any]:
+    return {"tick": ev.tick, "t": ev.t, "kind": ev.kind, "source": ev.source, "payload": ev.payload}
 
 
 def _print_progress(state: Any, x0: float | None, wall: float, health: dict, dt: float) -> None:
@@ -371,6 +367,8 @@ def run_main(args: argparse.Namespace) -> int:
         from deploy.video import render_run
 
         render_run(out)
+    if result.reason == "interrupted":  # Ctrl-C / SIGTERM: a clean stop is a success
+        return 0 if all(c == 0 for c in result.exit_codes.values()) else 1
     return 0 if result.ok else 1
 
 

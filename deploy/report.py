@@ -87,7 +87,12 @@ def compute_metrics(
         ),
     )
     human = _series(by_kind.get("HumanState", []), ("com_pos", "com_vel", "cop", "foot_pos"))
-    haptic = _series(by_kind.get("HapticCommand", []), ("force",))
+    haptic_all = by_kind.get("HapticCommand", [])
+    # What the gateway sent (after its safety filter) when recorded; else the command.
+    sent = [h for h in haptic_all if h.get("_topic", "").endswith("/human/haptic_sent")]
+    commanded = [h for h in haptic_all if not h.get("_topic", "").endswith("/haptic_sent")]
+    haptic = _series(sent or commanded, ("force",))
+    haptic_cmd = _series(commanded, ("force",))
     status = _series(
         by_kind.get("ControllerStatus", []), ("qp_status", "qp_solve_time", "tick_compute_time")
     )
@@ -128,6 +133,10 @@ def compute_metrics(
         m["qp_solved_share"] = float(solved.mean())
         m["qp_solve_ms"] = _pcts(status["qp_solve_time"] * 1e3)
         m["controller_tick_ms"] = _pcts(status["tick_compute_time"] * 1e3)
+    if haptic_cmd is not None and len(haptic_cmd):
+        mag = np.linalg.norm(haptic_cmd["force"], axis=1)
+        m["haptic_command_N"] = {"peak": float(mag.max()), "rms": float(np.sqrt(np.mean(mag**2)))}
+    m["haptic_source"] = "sent" if sent else "commanded"
     series = {"robot": robot, "ref": ref, "human": human, "haptic": haptic}
     return m, series
 
@@ -465,8 +474,8 @@ def _markdown(m: dict[str, Any], figures: list[str]) -> str:
         f"{m['dcm_error_rms']['frontal']:.4f} |",
         f"| touchdown sync robot vs pilot p50 / p99 | {m['touchdown_sync_ms']['p50']:.1f} / "
         f"{m['touchdown_sync_ms']['p99']:.1f} ms |",
-        f"| haptic force peak / RMS | {m['haptic_force_N']['peak']:.1f} / "
-        f"{m['haptic_force_N']['rms']:.1f} N |",
+        f"| haptic force sent peak / RMS | {m['haptic_force_N']['peak']:.1f} / "
+        f"{m['haptic_force_N']['rms']:.1f} N ({m.get('haptic_source', '')}) |",
         f"| faults | {m['faults']} {', '.join(m.get('fault_reasons', []))} |",
         f"| packets rejected | {m['packets_rejected']['total']} "
         f"{m['packets_rejected']['by_reason'] or ''} |",

@@ -11,7 +11,8 @@ from common.keys import Keys
 def test_precedence_defaults_file_env_cli(tmp_path) -> None:
     f = tmp_path / "c.toml"
     f.write_text(
-        'robot = "tello2"\n[timing]\nmode = "realtime"\ndt = 0.002\n[zenoh]\nconnect = ["tcp/10.0.0.2:7447"]\n'
+        'robot = "tello2"\n[timing]\nmode = "realtime"\ndt = 0.002\n'
+        '[zenoh]\nconnect = ["tcp/10.0.0.2:7447"]\n'
     )
     env = {"TELE_TIMING__DT": "0.004", "TELE_SEED": "5", "OTHER": "x"}
     cfg = load(ServiceConfig, f, ["seed=9"], env=env)
@@ -33,7 +34,8 @@ def test_precedence_defaults_file_env_cli(tmp_path) -> None:
         ),
         (
             '[timing]\nmode = "fast"\n',
-            r"timing.mode \(file .*\): 'fast' is not allowed; allowed values: 'lockstep', 'realtime'",
+            r"timing.mode \(file .*\): 'fast' is not allowed; "
+            r"allowed values: 'lockstep', 'realtime'",
         ),
         ('[timing]\ndt = "x"\n', r"timing.dt \(file .*\): expected a number"),
         ("timing = 3\n", r"timing \(file .*\): expected a table of"),

@@ -89,7 +89,9 @@ class Crio:
 def test_realtime_saturates_then_ramps_to_zero_when_the_command_goes_stale(gateway) -> None:
     node, session = gateway("realtime")
     haptic = declare_publisher(session, node.keys.haptic)
-    robot = declare_publisher(session, node.keys.robot_state)
+    robot = declare_publisher(
+        session, node.keys.rec(node.keys.robot_state)
+    )  # what the gateway watches
     humans = Subscription(session, node.keys.human_state, HumanState, capacity=8192)
     crio = Crio(node.address)
 
@@ -136,7 +138,9 @@ def test_link_watchdog_lost_and_recovered(gateway) -> None:
 def test_estop_ramps_to_zero_and_clear_restores(gateway) -> None:
     node, session = gateway("realtime")
     haptic = declare_publisher(session, node.keys.haptic)
-    robot = declare_publisher(session, node.keys.robot_state)
+    robot = declare_publisher(
+        session, node.keys.rec(node.keys.robot_state)
+    )  # what the gateway watches
     crio = Crio(node.address)
 
     def feed() -> None:
@@ -158,7 +162,9 @@ def test_estop_ramps_to_zero_and_clear_restores(gateway) -> None:
 def test_fault_event_from_another_service_ramps_to_zero(gateway) -> None:
     node, session = gateway("realtime")
     haptic = declare_publisher(session, node.keys.haptic)
-    robot = declare_publisher(session, node.keys.robot_state)
+    robot = declare_publisher(
+        session, node.keys.rec(node.keys.robot_state)
+    )  # what the gateway watches
     ev = declare_publisher(session, node.keys.events, qos="event")
     crio = Crio(node.address)
 
@@ -177,7 +183,7 @@ def _fake_reference(session, keys, stop: threading.Event, force_of_tick) -> thre
     """Answers HumanState(k) with HapticCommand(k) and RobotState(k), as the stack would."""
     sub = Subscription(session, keys.human_state, HumanState)
     hap = declare_publisher(session, keys.haptic)
-    rob = declare_publisher(session, keys.robot_state)
+    rob = declare_publisher(session, keys.rec(keys.robot_state))  # what the gateway watches
 
     def run() -> None:
         while not stop.is_set():
@@ -245,7 +251,9 @@ def test_lockstep_timeout_is_a_fault_and_the_force_ramps_to_zero(gateway, make_c
 def test_last_packet_before_exit_carries_zero_force(gateway) -> None:
     node, session = gateway("realtime")
     haptic = declare_publisher(session, node.keys.haptic)
-    robot = declare_publisher(session, node.keys.robot_state)
+    robot = declare_publisher(
+        session, node.keys.rec(node.keys.robot_state)
+    )  # what the gateway watches
     crio = Crio(node.address)
 
     def feed() -> None:

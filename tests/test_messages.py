@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import msgpack
@@ -70,10 +71,8 @@ def test_round_trip(cls: type[Message], data) -> None:
 @settings(max_examples=150, deadline=None)
 @given(junk=st.binary(max_size=400))
 def test_random_bytes_raise_only_decode_error(cls: type[Message], junk: bytes) -> None:
-    try:
+    with contextlib.suppress(DecodeError):
         cls.from_bytes(junk)
-    except DecodeError:
-        pass
 
 
 @pytest.mark.parametrize("cls", MESSAGE_TYPES, ids=lambda c: c.KIND)
@@ -86,10 +85,8 @@ def test_truncated_or_mutated_raise_only_decode_error(cls: type[Message], data) 
         cls.from_bytes(bytes(payload[:cut]))
     i = data.draw(st.integers(0, len(payload) - 1))
     payload[i] = data.draw(st.integers(0, 255))
-    try:
+    with contextlib.suppress(DecodeError):
         cls.from_bytes(bytes(payload))
-    except DecodeError:
-        pass
 
 
 def _raw(msg: Message) -> dict:

@@ -32,7 +32,18 @@ class HmiGatewayNode(Node):
             self.haptic_in = self.lockstep_input(self.keys.haptic, HapticCommand)
         else:
             self.haptic_in = self.latest_input(self.keys.haptic, HapticCommand)
-        self.robot_in = self.latest_input(self.keys.robot_state, RobotState)
+        # Staleness of the robot only needs ~ms resolution: its 200 Hz recording copy does,
+        # and spares the sim one more 1 kHz link.
+        every = cfg.record.every
+        robot_key = self.keys.rec(self.keys.robot_state) if every else self.keys.robot_state
+        self.robot_in = self.latest_input(robot_key, RobotState)
+        # The force actually sent (after the safety filter), for the recording only.
+        self._sent_every = every
+        self.sent_pub = (
+            self.publisher(self.keys.rec(self.keys.haptic_sent), qos="bulk", record=False)
+            if every
+            else None
+        )
         self.events_in = self.fifo_input(self.keys.events, Event)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -179,6 +190,18 @@ class HmiGatewayNode(Node):
         reply = self.core.reply(self._now(tick), human)
         sock_send(self.sock, reply, addr)
         self._last_reply_wall = time.monotonic()
+        out = self.core.last_output
+        if self.sent_pub is not None and out is not None and tick % self._sent_every == 0:
+            self.sent_pub.put(
+                HapticCommand(
+                    seq=self.sent_pub.next_seq(),
+                    tick=tick,
+                    t=self._now(tick),
+                    force=out.force,
+                    limits=out.limits,
+                    flags=out.flags,
+                )
+            )
 
     def _shutdown(self) -> None:
         """Ramp to zero while still answering, then send one zero-force packet."""
