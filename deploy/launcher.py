@@ -177,7 +177,7 @@ def run_stack(
     start_timeout: float = 90.0,
     progress: bool = True,
     extra_env: Mapping[str, str] | None = None,
-    death_grace_s: float = 4.0,
+    death_grace_s: float = 7.0,  # > two lockstep timeouts: the fault chain settles
 ) -> RunResult:
     """Run one scenario with the whole distributed stack; returns what happened."""
     from common.config import ServiceConfig, ZenohConfig

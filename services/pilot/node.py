@@ -15,7 +15,7 @@ import numpy as np
 
 from common.hmi_wire import Codec, WireError
 from common.messages import RobotState
-from common.node import Node, Pacer
+from common.node import LockstepTimeout, Node, Pacer
 from services.pilot.config import PilotConfig
 from services.pilot.core import PilotCore, lean_mapping
 from services.pilot.human import HumanParams
@@ -70,6 +70,7 @@ class PilotNode(Node):
         self.tick = 0
         self.replies = 0
         self._recoveries = 0
+        self._reply_lost = False
         self._buf = bytearray(2048)
 
     # -- replies ----------------------------------------------------------------------
@@ -160,16 +161,29 @@ class PilotNode(Node):
             t0 = time.perf_counter()
             robot = None
             if self.feedback and k >= 2:
-                # a LockstepTimeout propagates: the node base has reported the fault and
-                # exits non-zero (unless we are stopping)
-                robot = self.robot_in.wait_for(k - 2)
+                try:
+                    robot = self.robot_in.wait_for(k - 2)
+                except LockstepTimeout:
+                    if self.stopping.is_set():
+                        return
+                    # A person keeps stepping when the robot's picture freezes: no visual
+                    # feedback this tick (the node base has reported the fault).
+                    self.count("robot_timeouts")
             packet = self._step(k, robot)
             self.record_tick(time.perf_counter() - t0)
             if not self._send_and_wait(packet, k):
-                if not self.stopping.is_set():
+                if self.stopping.is_set():
+                    return
+                # Like a cRIO, keep sending: the pilot goes on without haptic feedback
+                # until replies return (reported once per outage).
+                self.force[:] = 0.0
+                self.count("no_haptic_reply")
+                if not self._reply_lost:
+                    self._reply_lost = True
                     self.fault("no_haptic_reply", tick=k)
-                    self.exit_code = 1
-                return
+            elif self._reply_lost:
+                self._reply_lost = False
+                self.event("recovered", tick=k, t=k * self.cfg.timing.dt, key="haptic reply")
             self.tick = k + 1
 
     def _loop_realtime(self) -> None:
