@@ -239,6 +239,7 @@ def run_stack(
             reply = control(node.session, node.keys, name, "start", timeout=5.0)
             if not reply.get("ok"):
                 raise RuntimeError(f"{name} did not start: {reply}")
+        node.set_state("active")
         t_run = time.monotonic()
         health: dict[str, Any] = {}
         state: RobotState | None = None
