@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 from bench import Row
 from common.recording import load_by_kind
@@ -18,9 +21,57 @@ def _run(scenario: str, mode: str, out: Path) -> dict:
                         exit_codes=result.exit_codes, reason=result.reason)  # fmt: skip
 
 
+def _latencies(mcap: Path) -> list[Row]:
+    """Chain latencies from the recorder's receive times (one host, one monotonic clock).
+
+    With every message recorded (record.every = 1), the recorder's receive time of each
+    message is its publish time plus one hop, the same hop for all, so differences between
+    messages are differences between their publish times.
+    """
+    by = load_by_kind(mcap)
+
+    def times(kind: str, topic_end: str) -> dict[int, int]:
+        return {m["tick"]: m["_log_ns"] for m in by[kind] if m["_topic"].endswith(topic_end)}
+
+    human = times("HumanState", "/human/state")
+    cmd = times("MotorCommand", "/robot/command")
+    state = times("RobotState", "/robot/state")
+    haptic = times("HapticCommand", "/human/haptic")
+    # HumanState(k) -> Reference(k) -> the controller's MotorCommand(k+1) (Reference(k-1) rule)
+    h2m = [(cmd[k + 1] - t) / 1e3 for k, t in human.items() if k + 1 in cmd]
+    # RobotState(k) -> the reference's HapticCommand(k+1) (it uses RobotState(k-1))
+    s2h = [(haptic[k + 1] - t) / 1e3 for k, t in state.items() if k + 1 in haptic]
+    rows: list[Row] = []
+    for name, vals in (
+        ("e2e HumanState(k) published -> MotorCommand(k+1) published", h2m),
+        ("e2e RobotState(k) published -> HapticCommand(k+1) published", s2h),
+    ):
+        if vals:
+            arr = np.asarray(vals)
+            rows.append(
+                {
+                    "name": name,
+                    "p50": float(np.percentile(arr, 50)),
+                    "p99": float(np.percentile(arr, 99)),
+                    "unit": "us",
+                    "n": arr.size,
+                    "note": "add the gateway's packet<->Zenoh figures for the UDP ends",
+                }
+            )
+    return rows
+
+
 def run() -> list[Row]:
     rows: list[Row] = []
     with tempfile.TemporaryDirectory() as tmp:
+        # Latencies: every message recorded (the services read TELE_RECORD__EVERY).
+        os.environ["TELE_RECORD__EVERY"] = "1"
+        try:
+            out = Path(tmp) / "latency"
+            _run("stand", "lockstep", out)
+            rows.extend(_latencies(out / "session.mcap"))
+        finally:
+            del os.environ["TELE_RECORD__EVERY"]
         out = Path(tmp) / "lockstep"
         m = _run("step-in-place", "lockstep", out)
         rows.append({

@@ -314,18 +314,26 @@ class LockstepInput(_Input[M]):
             self._node.counters.add("dropped")
         return None
 
-    def poll_for(self, tick: int) -> M | None:
-        """The message of ``tick`` if it is already here, else None (never blocks or faults)."""
+    def poll_for(self, tick: int, window: int = 0) -> M | None:
+        """The newest message of a tick in [tick - window, tick] already here, else None.
+
+        Never blocks and never faults (for a node that is not in lockstep right now).
+        """
         if tick < 0:
             return None
-        msg = self._ahead.pop(tick, None)
-        if msg is not None:
-            return msg
-        found = None
+        found: M | None = None
+        for t in sorted(self._ahead):
+            if tick - window <= t <= tick:
+                found = self._ahead.pop(t)
         while (sample := self._sub.try_recv()) is not None:
             got = self._decode(sample)
-            if got is not None and found is None and self._file(got, tick) is not None:
-                found = got
+            if got is None:
+                continue
+            if tick - window <= got.tick <= tick:
+                if found is None or got.tick >= found.tick:
+                    found = got
+            else:
+                self._file(got, tick)
         return found
 
     def wait_for(self, tick: int, timeout: float | None = None) -> M | None:
@@ -485,9 +493,26 @@ class Node:
         return self.cfg.timing.mode == "lockstep"
 
     def loop(self) -> None:
-        """The service's main loop; returns soon after ``self.stopping`` is set."""
+        """The service's main loop; returns soon after ``self.stopping`` is set.
+
+        By default: hold at the start gate, then run ``loop_lockstep`` or ``loop_realtime``.
+        """
+        if not self.wait_for_start():  # the launcher's start gate (timing.wait_for_start)
+            return
+        self.set_state("active")
+        if self.lockstep:
+            self.loop_lockstep()
+        else:
+            self.loop_realtime()
+
+    def loop_lockstep(self) -> None:
+        """Lockstep work of the service; the base only answers control requests."""
         while not self.stopping.wait(0.05):
             self.process_control()
+
+    def loop_realtime(self) -> None:
+        """Realtime work of the service; the base only answers control requests."""
+        self.loop_lockstep()
 
     def handle_control(self, op: str, args: dict) -> dict:
         """Answer a control request (``ctl`` queryable). Override; return a plain dict."""

@@ -261,8 +261,12 @@ def test_lost_controller_means_damping_not_a_frozen_robot(make_cfg, zenoh_cfg) -
         client.answer(st)
         nxt = client.next_state()
         client.answer(nxt)
-        events = [e.kind for e in client.events.drain()]
-        assert "fault" in events and "recovered" in events
+        events: list[str] = []
+        end = time.monotonic() + 5.0
+        while "recovered" not in events and time.monotonic() < end:
+            events += [e.kind for e in client.events.drain()]
+            time.sleep(0.02)
+        assert "fault" in events and "recovered" in events, events
         assert node.state == "active"
     finally:
         node.stop()

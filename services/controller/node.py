@@ -39,14 +39,7 @@ class ControllerNode(Node):
         self._ref: Reference | None = None
 
     # -- loop -------------------------------------------------------------------------
-    def loop(self) -> None:
-        self.set_state("active")
-        if self.lockstep:
-            self._loop_lockstep()
-        else:
-            self._loop_realtime()
-
-    def _loop_lockstep(self) -> None:
+    def loop_lockstep(self) -> None:
         tick = 0
         while not self.stopping.is_set():
             self.process_control()
@@ -82,7 +75,7 @@ class ControllerNode(Node):
             self._ref = ref
         return ref
 
-    def _loop_realtime(self) -> None:
+    def loop_realtime(self) -> None:
         timeout = self.cfg.node.state_timeout_s
         while not self.stopping.is_set():
             self.process_control()

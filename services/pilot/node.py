@@ -145,16 +145,7 @@ class PilotNode(Node):
                        scenario=self.core.scenario.name, **ev.payload())  # fmt: skip
         return self.codec.encode_state(out.sample)
 
-    def loop(self) -> None:
-        if not self.wait_for_start():  # the launcher's start gate (timing.wait_for_start)
-            return
-        self.set_state("active")
-        if self.lockstep:
-            self._loop_lockstep()
-        else:
-            self._loop_realtime()
-
-    def _loop_lockstep(self) -> None:
+    def loop_lockstep(self) -> None:
         while not self.stopping.is_set():
             self.process_control()
             k = self.tick
@@ -186,7 +177,7 @@ class PilotNode(Node):
                 self.event("recovered", tick=k, t=k * self.cfg.timing.dt, key="haptic reply")
             self.tick = k + 1
 
-    def _loop_realtime(self) -> None:
+    def loop_realtime(self) -> None:
         pacer = Pacer(self.cfg.timing.dt)
         robot = None
         while not self.stopping.is_set():

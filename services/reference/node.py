@@ -49,13 +49,6 @@ class ReferenceNode(Node):
         self.last_output: ReferenceOutput | None = None
 
     # -- loop -------------------------------------------------------------------------
-    def loop(self) -> None:
-        self.set_state("active")
-        if self.lockstep:
-            self._loop_lockstep()
-        else:
-            self._loop_realtime()
-
     def _publish(self, out: ReferenceOutput) -> None:
         self.ref_pub.put(out.reference)
         self.haptic_pub.put(out.haptic)
@@ -88,7 +81,7 @@ class ReferenceNode(Node):
             self.count("pilot_lost")
             return None
 
-    def _loop_lockstep(self) -> None:
+    def loop_lockstep(self) -> None:
         clock = time.perf_counter
         dt = self.cfg.timing.dt
         while not self.stopping.is_set():
@@ -112,7 +105,7 @@ class ReferenceNode(Node):
             self._publish(out)
             self.tick = tick + 1
 
-    def _loop_realtime(self) -> None:
+    def loop_realtime(self) -> None:
         clock = time.perf_counter
         pacer = Pacer(self.cfg.timing.dt)
         start = time.monotonic()

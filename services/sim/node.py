@@ -41,15 +41,6 @@ class SimNode(Node):
         self._last_cmd: MotorCommand | None = None
 
     # -- loop -------------------------------------------------------------------------
-    def loop(self) -> None:
-        if not self.wait_for_start():  # the launcher's start gate (timing.wait_for_start)
-            return
-        self.set_state("active")
-        if self.lockstep:
-            self._loop_lockstep()
-        else:
-            self._loop_realtime()
-
     def _done(self) -> bool:
         n = self.cfg.sim.max_ticks
         if n > 0 and self.steps >= n:
@@ -67,7 +58,7 @@ class SimNode(Node):
         st = self.core.state()
         self.state_pub.put(st.replace(seq=self.state_pub.next_seq()))
 
-    def _loop_lockstep(self) -> None:
+    def loop_lockstep(self) -> None:
         clock = time.perf_counter
         while not self.stopping.is_set():
             self.process_control()
@@ -107,7 +98,9 @@ class SimNode(Node):
         while not self.stopping.is_set():
             self.process_control()
             self._publish_events()
-            cmd = self.cmd_in.poll_for(self.core.tick)
+            # A controller that comes back answers the states it finds queued, a few ticks
+            # behind the damping clock: take a recent one and lockstep catches up from it.
+            cmd = self.cmd_in.poll_for(self.core.tick, window=50)
             if cmd is not None:
                 self.event("recovered", tick=self.core.tick, t=self.core.tick * self.core.dt,
                            key=self.keys.motor_command, damped_ticks=damped)  # fmt: skip
@@ -126,7 +119,7 @@ class SimNode(Node):
                 self._publish_state()
             pacer.wait()
 
-    def _loop_realtime(self) -> None:
+    def loop_realtime(self) -> None:
         clock = time.perf_counter
         pacer = Pacer(self.cfg.timing.dt)
         stale_s = self.cfg.sim.stale_command_s
