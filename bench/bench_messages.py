@@ -95,4 +95,52 @@ def run() -> list[Row]:
         echo.terminate()
         echo.wait(5)
         router.close()
+    for lowlatency in (False, True):
+        rows.append(_raw_hop(env, lowlatency))
     return rows
+
+
+def _raw_hop(env: dict, lowlatency: bool) -> Row:
+    """The transport alone: raw zenoh-python put/recv of 735 bytes, no Node, no codec."""
+    import zenoh
+
+    from common.node import zenoh_config
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    router = open_router([endpoint])
+    echo = subprocess.Popen(
+        [sys.executable, "-m", "bench.raw_echo", endpoint, "1" if lowlatency else "0"],
+        cwd=ROOT, env=env,
+    )  # fmt: skip
+    session = zenoh.open(zenoh_config(ZenohConfig(connect=[endpoint], lowlatency=lowlatency)))
+    try:
+        sub = session.declare_subscriber("bench/raw/pong", zenoh.handlers.FifoChannel(64))
+        pub = session.declare_publisher(
+            "bench/raw/ping", express=True, priority=zenoh.Priority.REAL_TIME
+        )
+        payload = bytes(735)
+        end = time.monotonic() + 15  # until the echo answers
+        while time.monotonic() < end:
+            pub.put(payload)
+            time.sleep(0.05)
+            if sub.try_recv() is not None:
+                break
+        while sub.try_recv() is not None:
+            pass
+        rtts = []
+        for _ in range(3000):
+            t0 = time.perf_counter_ns()
+            pub.put(payload)
+            sub.recv()
+            rtts.append((time.perf_counter_ns() - t0) / 1e3)
+            time.sleep(0.0002)
+        pub.put(b"stop")
+        sub.undeclare()
+        pub.undeclare()
+    finally:
+        session.close()
+        echo.wait(5)
+        router.close()
+    name = "zenoh transport hop, raw zenoh-python (RTT/2)" + (", lowlatency" if lowlatency else "")
+    return row(name, [r / 2 for r in rtts[100:]], target="<= 100 us p50",
+               note="no Node, no codec: the transport alone")  # fmt: skip

@@ -63,7 +63,7 @@ def _wait_tick(mcap: Path, tick: int, proc: subprocess.Popen, timeout: float) ->
     while _max_tick(mcap) < tick:
         assert proc.poll() is None, proc.stdout.read().decode()
         assert time.monotonic() < end, f"the robot did not reach tick {tick} in {timeout} s"
-        time.sleep(0.5)
+        time.sleep(2.0)  # each look parses the whole recording so far
 
 
 def test_launcher_stand_then_sigterm(tmp_path) -> None:
@@ -125,6 +125,26 @@ def test_killing_the_controller_mid_walk_is_safe(tmp_path) -> None:
     assert any(r.kind == "Event" and r.data["kind"] == "fault" for r in recs)
 
 
+_STARTER = """
+import sys, time
+from common.config import ServiceConfig, ZenohConfig
+from common.node import LivelinessWatch, Node, control
+node = Node("starter", ServiceConfig(zenoh=ZenohConfig(connect=[sys.argv[1]],
+                                                       listen=["tcp/10.213.77.2:0"])))
+watch = LivelinessWatch(node.session, node.keys)
+want = {"recorder", "sim", "controller", "reference", "hmi_gateway", "pilot"}
+end = time.monotonic() + 90
+while not want <= watch.update():
+    assert time.monotonic() < end, f"not alive: {want - watch.alive}"
+    time.sleep(0.05)
+time.sleep(1.0)
+for name in ("sim", "pilot"):
+    assert control(node.session, node.keys, name, "start", timeout=5.0).get("ok"), name
+watch.undeclare()
+node.close()
+"""
+
+
 def _ip(*args: str) -> None:
     subprocess.run(["ip", *args], check=True, capture_output=True)
 
@@ -163,7 +183,7 @@ def test_two_hosts_over_a_veth_pair(two_hosts, tmp_path) -> None:
     router = "tcp/10.213.77.2:7447"
     env = {
         "TL_ROUTER": router, "TL_ROUTER_LISTEN": router, "TL_OUT": str(tmp_path),
-        "TL_SCENARIO": "step-in-place", "TL_MODE": "lockstep", "TL_WAIT_FOR_START": "false",
+        "TL_SCENARIO": "step-in-place", "TL_MODE": "lockstep", "TL_WAIT_FOR_START": "true",
         "TL_HMI_PORT": "54003", "TL_HMI_BIND": "127.0.0.1",
     }  # fmt: skip
     placement = {"router": sim, "recorder": sim, "sim": sim, "controller": sim,
@@ -181,13 +201,19 @@ def test_two_hosts_over_a_veth_pair(two_hosts, tmp_path) -> None:
             )  # fmt: skip
             if spec.name == "router":
                 time.sleep(1.0)
+        # The launcher's start gate, sent from the sim PC's side once every peer is up.
+        starter = subprocess.run(
+            ["ip", "netns", "exec", sim, sys.executable, "-c", _STARTER, router],
+            cwd=ROOT, env=penv, capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert starter.returncode == 0, starter.stdout + starter.stderr
         mcap = tmp_path / "session.mcap"
         end = time.monotonic() + 150
         while _max_tick(mcap, "HumanState") < 1500 or _max_tick(mcap) < 1500:
             dead = [n for n, p in procs.items() if p.poll() is not None]
             assert not dead, {n: procs[n].stderr.read().decode()[-2000:] for n in dead}
             assert time.monotonic() < end, "the split stack did not reach tick 1500"
-            time.sleep(0.5)
+            time.sleep(2.0)
     finally:
         for name in ("pilot", "hmi_gateway", "reference", "controller", "sim", "recorder",
                      "router"):  # fmt: skip
