@@ -76,7 +76,7 @@ def test_records_json_with_schemas_and_decimates(make_cfg, tmp_path) -> None:
         assert {c.message_encoding for c in summary.channels.values()} == {"json"}
     schema = schemas["RobotState"]
     sample = by_kind["RobotState"][0]
-    assert set(schema["required"]) == set(sample) - {"_log_ns"}
+    assert set(schema["required"]) == set(sample) - {"_log_ns", "_topic"}
     assert schema["properties"]["qpos"]["minItems"] == 17
 
 
