@@ -27,6 +27,7 @@ class EchoNode(Node):
 
     def handle_control(self, op: str, args: dict) -> dict:
         if op == "add":
+            assert isinstance(args.get("a"), int), "add needs integer a and b"
             return {"sum": args["a"] + args["b"]}
         return super().handle_control(op, args)
 

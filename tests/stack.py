@@ -72,6 +72,7 @@ class InProcessStack:
                 ['udp.bind_host="127.0.0.1"', "udp.bind_port=0", *ov.get("hmi_gateway", ())],
             )
         )
+        assert gateway.address[1] > 0, "the gateway did not bind a UDP port"
         self.nodes["hmi_gateway"] = gateway
         self.nodes["pilot"] = PilotNode(
             _cfg(
