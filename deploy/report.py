@@ -287,16 +287,7 @@ def write_figures(
         ax[0, 1].plot(robot.t, tv, "k--", label="target")
     ax[0, 1].set(title="robot CoM x-velocity", xlabel="t [s]", ylabel="m/s")
     ax[0, 1].legend()
-    if human is not None:
-        ax[1, 0].plot(human.t, human["foot_pos"][:, 0, 2] * 100, lw=0.7, label="left")
-        ax[1, 0].plot(human.t, human["foot_pos"][:, 1, 2] * 100, lw=0.7, label="right")
-        ax[1, 0].legend()
-    ax[1, 0].set(title="human stepping (foot z)", xlabel="t [s]", ylabel="cm")
-    ax[1, 1].plot(robot.t, robot["com_pos"][:, 0] - x0, label="robot CoM x")
-    if tx is not None:
-        ax[1, 1].plot(robot.t, tx, "k--", label="target")
-    ax[1, 1].set(title="robot CoM x-position", xlabel="t [s]", ylabel="m")
-    ax[1, 1].legend()
+    _plot_stepping_and_position(ax[1, 0], ax[1, 1], human, robot, x0, tx)
     fig.tight_layout()
     fig.savefig(run / "fig6_velocity_tracking.png", dpi=90)
     plt.close(fig)
@@ -351,21 +342,33 @@ def write_figures(
     if ref is not None and human is not None:
         _swing_prediction(ax[0, 1], ref, human)
     ax[0, 1].set(title="swing-z fit (Eq. 17) over one step", xlabel="t [s]", ylabel="cm")
-    if human is not None:
-        ax[1, 0].plot(human.t, human["foot_pos"][:, 0, 2] * 100, lw=0.7, label="left")
-        ax[1, 0].plot(human.t, human["foot_pos"][:, 1, 2] * 100, lw=0.7, label="right")
-        ax[1, 0].legend()
-    ax[1, 0].set(title="human stepping", xlabel="t [s]", ylabel="cm")
-    ax[1, 1].plot(robot.t, robot["com_pos"][:, 0] - x0, label="robot CoM x")
-    if tx is not None:
-        ax[1, 1].plot(robot.t, tx, "k--", label="target")
-    ax[1, 1].legend()
-    ax[1, 1].set(title="robot CoM x-position", xlabel="t [s]", ylabel="m")
+    _plot_stepping_and_position(ax[1, 0], ax[1, 1], human, robot, x0, tx)
     fig.tight_layout()
     fig.savefig(run / "fig8_backward.png", dpi=90)
     plt.close(fig)
     written.append("fig8_backward.png")
     return written
+
+
+def _plot_stepping_and_position(
+    a_step: Any,
+    a_pos: Any,
+    human: Series | None,
+    robot: Series,
+    x0: float,
+    tx: np.ndarray | None,
+) -> None:
+    """The bottom row of Fig. 6 and Fig. 8: the pilot's foot heights, robot CoM x vs target."""
+    if human is not None:
+        a_step.plot(human.t, human["foot_pos"][:, 0, 2] * 100, lw=0.7, label="left")
+        a_step.plot(human.t, human["foot_pos"][:, 1, 2] * 100, lw=0.7, label="right")
+        a_step.legend()
+    a_step.set(title="human stepping (foot z)", xlabel="t [s]", ylabel="cm")
+    a_pos.plot(robot.t, robot["com_pos"][:, 0] - x0, label="robot CoM x")
+    if tx is not None:
+        a_pos.plot(robot.t, tx, "k--", label="target")
+    a_pos.set(title="robot CoM x-position", xlabel="t [s]", ylabel="m")
+    a_pos.legend()
 
 
 def _swing_prediction(a: Any, ref: Series, human: Series) -> None:
