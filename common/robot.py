@@ -15,6 +15,7 @@ Conventions (docs/robot.md):
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,8 +79,31 @@ def torque_speed_limit(motor_vel: np.ndarray, out: np.ndarray | None = None) -> 
     np.abs(w, out=out)
     out *= -TAU_LINE_SLOPE
     out += TAU_LINE_0
-    np.clip(out, 0.0, TAU_PEAK, out=out)
+    # The ufuncs, not np.clip (four times their cost on 10 motors, every tick of the sim and
+    # the controller); same result: NaN stays NaN, and 15 - 0.358 |omega| is never -0.0
+    # (the one input where maximum and clip differ). A line that starts at or below the
+    # peak never reaches it, so the cap is skipped then (an exact no-op).
+    np.maximum(out, 0.0, out=out)
+    if TAU_LINE_0 > TAU_PEAK:
+        np.minimum(out, TAU_PEAK, out=out)
     return out
+
+
+def torque_speed_limits(motor_vel: Iterable[float]) -> list[float]:
+    """``torque_speed_limit`` over plain floats, for a caller that works on lists.
+
+    The same floating-point operations in the same order, so the same bits (NaN stays NaN);
+    on 10 motors this is cheaper than the numpy calls (the simulator's motor model, 1 kHz).
+    """
+    lims = []
+    for w in motor_vel:
+        lim = abs(w) * -TAU_LINE_SLOPE + TAU_LINE_0
+        if lim < 0.0:  # written so that NaN falls through, like np.maximum
+            lim = 0.0
+        elif lim > TAU_PEAK:
+            lim = TAU_PEAK
+        lims.append(lim)
+    return lims
 
 
 def joint_to_motor_torque(tau_j: np.ndarray) -> np.ndarray:

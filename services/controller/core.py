@@ -118,6 +118,10 @@ class ControllerCore:
         self._r = np.zeros((4, 3))
         self._fz_ub = np.zeros(4)
         self._swing_q_d = [self.q_stand[:5].copy(), self.q_stand[5:].copy()]
+        self._leg_js = [slice(0, 5), slice(5, 10)]
+        self._q_post = [self.q_stand[js].copy() for js in self._leg_js]
+        for q_post in self._q_post:
+            q_post[0] = 0.0  # stance hip yaw holds the foot heading
         self._tau = np.zeros(10)
         self.info = TickInfo()
         self.reset()
@@ -155,7 +159,7 @@ class ControllerCore:
         events: list[tuple[str, dict]] = []
         t = tick * self.dt
         qpos, qvel = robot.qpos, robot.qvel
-        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+        if not (_finite(qpos) and _finite(qvel)):
             events.append(("fault", {"reason": "non-finite robot state"}))
             return self._safe(robot, tick, seq, events, keep_state=True)
         if ref is not None and not _ref_finite(ref):
@@ -173,8 +177,8 @@ class ControllerCore:
             return self._safe(robot, tick, seq, events)
 
         # -- state machine -----------------------------------------------------------------
-        cf = robot.contact_force
-        foot_force = np.array([cf[0, 2] + cf[1, 2], cf[2, 2] + cf[3, 2]])
+        fz = robot.contact_force[:, 2].tolist()
+        foot_force = (fz[0] + fz[1], fz[2] + fz[3])
         sm = self.sm
         sm.update(t, ref, foot_force, kin.foot_pos)
         events.extend(sm.events)
@@ -205,6 +209,7 @@ class ControllerCore:
         # -- contact schedule and blend weights ----------------------------------------------
         bl = self.cfg.blend
         mg = self.mass * self.cfg.g
+        fz_max = self.cfg.qp.fz_max
         swing_w = [0.0, 0.0]
         fz_ub = self._fz_ub
         for leg in (LEFT, RIGHT):
@@ -215,13 +220,14 @@ class ControllerCore:
             else:
                 load = sig  # loading after touchdown
                 swing_w[leg] = 1.0 - sig
-            ub = self.cfg.qp.fz_max if load >= 1.0 else load * 0.5 * mg
+            ub = fz_max if load >= 1.0 else load * 0.5 * mg
             fz_ub[2 * leg] = fz_ub[2 * leg + 1] = ub
 
         # -- Eq. 14: force distribution ------------------------------------------------------
-        qd_m = self.J_MJ_inv @ kin.qd
+        qd_m = np.dot(self.J_MJ_inv, kin.qd)
         limit = torque_speed_limit(qd_m)
         np.subtract(kin.point_pos, kin.com, out=self._r)
+        G = wrench_map(self._r, self._G)
         T = motor_map(kin.J_points, self.J_MJ, self._T)
         single = sm.state == "ssp"
         prob = QPProblem(
@@ -232,6 +238,7 @@ class ControllerCore:
             fz_ub=fz_ub,
             f0=self.f_last,
             weights=self.w_ssp if single else self.w_dsp,
+            G=G,
         )
         res = self.qp.solve(prob)
         info = self.info
@@ -255,39 +262,38 @@ class ControllerCore:
 
         # -- Eq. 15 / Eq. 16-18 and the blend -------------------------------------------------
         tau = self._tau
-        q, qd = kin.q, kin.qd
+        q, qd, bias = kin.q, kin.qd, kin.bias
         gc_sw = self.cfg.swing.gravity_compensation
         gc_st = self.cfg.stance.gravity_compensation
         for leg in (LEFT, RIGHT):
-            js = slice(5 * leg, 5 * leg + 5)
-            w = swing_w[leg]
-            tau_leg = np.zeros(5)
+            js = self._leg_js[leg]
+            w = swing_w[leg]  # 0 (stance) or 1 (swing) outside the blend windows
             if w < 1.0:
-                q_post = self.q_stand[js].copy()
-                q_post[0] = 0.0
                 tau_st = stance_torque(
-                    kin.J_points, f, leg, q[js], qd[js], q_post, self.st_kp, self.st_kd
+                    kin.J_points, f, leg, q[js], qd[js], self._q_post[leg], self.st_kp, self.st_kd
                 )
                 if gc_st:
-                    tau_st += kin.bias[js]
-                tau_leg += (1.0 - w) * tau_st
+                    tau_st += bias[js]
+                tau_leg = tau_st if w == 0.0 else (1.0 - w) * tau_st
             if w > 0.0:
-                q_d, qd_d = self._swing_joint_targets(leg, ref, t, robot, rpy_d[2])
+                q_d, qd_d = self._swing_joint_targets(leg, ref, t, robot, float(rpy_d[2]))
                 tau_sw = swing_pd(q_d, qd_d, q[js], qd[js], self.sw_kp, self.sw_kd)
                 if gc_sw:
-                    tau_sw += kin.bias[js]
-                tau_leg += w * tau_sw
+                    tau_sw += bias[js]
+                tau_leg = tau_sw if w == 1.0 else tau_leg + w * tau_sw
             tau[js] = tau_leg
 
-        tau_m = self.J_MJ_T @ tau
-        np.clip(tau_m, -limit, limit, out=tau_m)
-        if not np.isfinite(tau_m).all():
+        tau_m = np.dot(self.J_MJ_T, tau)
+        # np.clip(tau_m, -limit, limit) as two ufuncs (np.clip dispatch costs more than the clip)
+        np.maximum(tau_m, -limit, out=tau_m)
+        np.minimum(tau_m, limit, out=tau_m)
+        if not _finite(tau_m):
             events.append(("fault", {"reason": "non-finite torque"}))
             return self._safe(robot, tick, seq, events, keep_state=True)
 
         info.f = f
         info.wrench_desired = Fd
-        info.wrench_achieved = wrench_map(self._r, self._G) @ f
+        info.wrench_achieved = np.dot(G, f)
         info.tau_joint = tau.copy()
         info.tau_motor = tau_m
         info.motor_limit = limit
@@ -330,12 +336,9 @@ class ControllerCore:
             vel[:] = 0.0
             vel[2] = -sc.late_descent_speed
         self.info.swing_target = pos
-        torso_pos = robot.qpos[:3]
-        q_d = self.ik.solve(leg, pos, torso_pos, kin.R, yaw_d)
         # velocity of the target relative to the torso-fixed leg base
-        v_rel = vel - kin.J_feet_base[leg] @ robot.qvel[:6]
-        q_d2 = self.ik.solve(leg, pos + v_rel * FD_DT, torso_pos, kin.R, yaw_d)
-        qd_d = (q_d2 - q_d) / FD_DT
+        v_rel = vel - np.dot(kin.J_feet_base[leg], robot.qvel[:6])
+        q_d, qd_d = self.ik.solve_with_rate(leg, pos, v_rel, FD_DT, robot.qpos[:3], kin.R, yaw_d)
         self._swing_q_d[leg] = q_d
         return q_d, qd_d
 
@@ -352,31 +355,29 @@ class ControllerCore:
         sc = self.cfg.swing
         kin = self.kin
         st = self.sm.step
-        stance_xy = kin.foot_pos[stance, :2]
+        sx, sy = kin.foot_pos[stance, :2].tolist()  # the stance foot
         if ref is not None:
-            target = np.array(ref.foothold, dtype=float)
+            tx, ty = ref.foothold.tolist()
         else:
-            target = stance_xy.copy()
-            target[1] += -0.25 if stance == LEFT else 0.25
-        cp = robot.com_pos[:2] + robot.com_vel[:2] / self.omega
-        d = target - cp
-        dist = math.hypot(d[0], d[1])
+            tx, ty = sx, sy + (-0.25 if stance == LEFT else 0.25)
+        (px, py), (vx, vy) = robot.com_pos[:2].tolist(), robot.com_vel[:2].tolist()
+        cx, cy = px + vx / self.omega, py + vy / self.omega  # capture point
+        dx, dy = tx - cx, ty - cy
+        dist = math.hypot(dx, dy)
         if dist > sc.max_foothold_offset:
-            target = cp + d * (sc.max_foothold_offset / dist)
-        yaw = kin.rpy[2]
+            k = sc.max_foothold_offset / dist
+            tx, ty = cx + dx * k, cy + dy * k
+        yaw = float(kin.rpy[2])
         c, s = math.cos(yaw), math.sin(yaw)
-        rel = target - stance_xy
-        fwd = c * rel[0] + s * rel[1]
-        lat = -s * rel[0] + c * rel[1]
+        rx, ry = tx - sx, ty - sy
+        fwd = c * rx + s * ry
+        lat = -s * rx + c * ry
         fwd = min(max(fwd, -sc.max_step_length), sc.max_step_length)
         sign = -1.0 if stance == LEFT else 1.0  # the swing foot's side
         lat_abs = min(max(sign * lat, sc.min_foot_width), sc.max_foot_width)
         lat = sign * lat_abs
-        out = np.empty(3)
-        out[0] = stance_xy[0] + c * fwd - s * lat
-        out[1] = stance_xy[1] + s * fwd + c * lat
-        out[2] = st.p_start[2] if st is not None else kin.foot_pos[swing, 2]
-        return out
+        z = st.p_start[2] if st is not None else kin.foot_pos[swing, 2]
+        return np.array([sx + c * fwd - s * lat, sy + s * fwd + c * lat, z])
 
     def _safe(
         self,
@@ -413,13 +414,18 @@ class ControllerCore:
         return cmd, status, events
 
 
+def _finite(x: np.ndarray) -> bool:
+    """np.isfinite(x).all() for a 1-D x; a finite sum (the cheap test) means all are finite."""
+    return math.isfinite(sum(x.tolist())) or bool(np.isfinite(x).all())
+
+
 def _ref_finite(ref: Reference) -> bool:
     return bool(
-        np.isfinite(ref.com_pos).all()
-        and np.isfinite(ref.com_vel).all()
-        and np.isfinite(ref.force_ff).all()
-        and np.isfinite(ref.torso_rpy).all()
-        and np.isfinite(ref.foothold).all()
+        _finite(ref.com_pos)
+        and _finite(ref.com_vel)
+        and _finite(ref.force_ff)
+        and _finite(ref.torso_rpy)
+        and _finite(ref.foothold)
         and math.isfinite(ref.s)
         and math.isfinite(ref.t_ssp)
         and math.isfinite(ref.z_cl)

@@ -27,6 +27,7 @@ Two solvers of the same problem:
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -51,6 +52,7 @@ class QPProblem:
     fz_ub: np.ndarray  # (4,) upper bound on each point's f_z; 0 = swing point (forces zero)
     f0: np.ndarray  # (12,) previous solution (solution filter)
     weights: np.ndarray | None = None  # (6,) per-axis wrench weights; None = the solver's
+    G: np.ndarray | None = None  # (6, 12) wrench_map(r) if the caller has built it already
 
 
 @dataclass
@@ -62,17 +64,37 @@ class QPResult:
     solve_time: float  # s, wall time measured around the solver call
 
 
+def _wrench_map_pattern() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where G's entries sit: flat indices of the identity entries, and of the hat(r_i)
+    entries with the flat index into r (4, 3) each one copies and its sign."""
+    one, hat, src, sign = [], [], [], []
+    for i in range(N_POINTS):
+        c = 3 * i
+        x, y, z = c, c + 1, c + 2  # flat indices of r[i]
+        one += [c, N_VARS + c + 1, 2 * N_VARS + c + 2]
+        # hat(r) = [[0, -z, y], [z, 0, -x], [-y, x, 0]]
+        for row, col, comp, sg in (
+            (3, c + 1, z, -1.0),
+            (3, c + 2, y, 1.0),
+            (4, c, z, 1.0),
+            (4, c + 2, x, -1.0),
+            (5, c, y, -1.0),
+            (5, c + 1, x, 1.0),
+        ):
+            hat.append(row * N_VARS + col)
+            src.append(comp)
+            sign.append(sg)
+    return np.array(one), np.array(hat), np.array(src), np.array(sign)
+
+
+_G_ONE, _G_HAT, _G_HAT_SRC, _G_HAT_SIGN = _wrench_map_pattern()
+
+
 def wrench_map(r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """G (6x12) of Eq. 12: net wrench about the CoM from the point forces."""  # Eq. 12
     G = np.zeros((6, N_VARS)) if out is None else out
-    for i in range(N_POINTS):
-        c = 3 * i
-        G[0, c] = G[1, c + 1] = G[2, c + 2] = 1.0
-        x, y, z = r[i]
-        # hat(r) = [[0, -z, y], [z, 0, -x], [-y, x, 0]]
-        G[3, c + 1], G[3, c + 2] = -z, y
-        G[4, c], G[4, c + 2] = z, -x
-        G[5, c], G[5, c + 1] = -y, x
+    G.put(_G_ONE, 1.0)
+    G.put(_G_HAT, r.take(_G_HAT_SRC) * _G_HAT_SIGN)  # [I; hat(r_i)] per point
     return G
 
 
@@ -80,15 +102,14 @@ def motor_map(J_points: np.ndarray, J_MJ: np.ndarray, out: np.ndarray | None = N
     """T (10x12): motor torques from point forces, T = -J_MJ^T J^T (per leg, block diagonal).
 
     J_points: (4, 3, 5) world-frame translational Jacobian of each contact point with respect
-    to its own leg's 5 joint velocities. J_MJ: (10, 10) motor velocity -> joint velocity.
+    to its own leg's 5 joint velocities. J_MJ: (10, 10) motor velocity -> joint velocity
+    (block diagonal: the transmission couples joints of one leg only).
     """
-    T = np.zeros((N_MOTORS, N_VARS)) if out is None else out
-    for leg in (0, 1):
-        js = slice(5 * leg, 5 * leg + 5)
-        # joint torques per unit force of the leg's two points: (5, 6)
-        JT = np.concatenate([J_points[2 * leg].T, J_points[2 * leg + 1].T], axis=1)
-        T[js, 6 * leg : 6 * leg + 6] = -J_MJ[js, js].T @ JT
-    return T
+    J_legs = J_points.reshape(2, 6, 5)  # per leg the rows of [J_toe; J_heel]
+    JT = np.zeros((N_MOTORS, N_VARS))  # J^T: joint torques per unit point force
+    JT[0:5, 0:6] = J_legs[0].T
+    JT[5:10, 6:12] = J_legs[1].T
+    return np.dot(-J_MJ.T, JT, out=out)
 
 
 def _constraint_rows(mu: float) -> tuple[np.ndarray, int, int, int]:
@@ -143,7 +164,6 @@ class NativeForceQP:
         self._G = np.zeros((6, N_VARS))
         self._b = np.zeros(self.n_rows)
         self._q = np.zeros(N_VARS)
-        self._eye = np.eye(N_VARS)
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False  # keeps every row, so data updates stay allowed
@@ -151,7 +171,10 @@ class NativeForceQP:
         settings.max_iter = int(max_iter)
         settings.tol_gap_abs = settings.tol_gap_rel = float(tol)
         settings.tol_feas = float(tol)
-        settings.equilibrate_enable = True
+        # Clarabel equilibrates once, on the instance it is built with; the neutral instance
+        # below has unit-norm rows and columns (mu <= 1), so the scaling would be the identity
+        # and would only cost a rescale per update: off (same iterates, same solution).
+        settings.equilibrate_enable = mu > 1.0
         settings.iterative_refinement_max_iter = 4
         self.settings = settings
         cones = [clarabel.NonnegativeConeT(self.n_rows)]
@@ -161,38 +184,49 @@ class NativeForceQP:
         self._solver = clarabel.DefaultSolver(P_csc, self._q, A_csc, self._b, cones, settings)
         if not self._solver.is_data_update_allowed():
             raise RuntimeError("clarabel refuses in-place data updates with these settings")
+        # CSC data order as flat indices into the dense 12x12 H and 44x12 A
+        self._P_flat = self._P_rows * N_VARS + self._P_cols
+        self._A_flat = self._A_rows * N_VARS + self._A_cols
+        self._H = np.zeros((N_VARS, N_VARS))
+        self._H_diag = self._H.reshape(-1)[:: N_VARS + 1]  # a view of H's diagonal
         self._P_data = np.zeros(len(self._P_rows))
+        self._b_friction = [0.0] * (self._fz0 - self._fr0)
         self._A_data = A_csc.data.copy()
         self._A_full = self._A_dense.copy()
 
     def solve(self, prob: QPProblem) -> QPResult:
-        G = wrench_map(prob.r, self._G)
+        G = wrench_map(prob.r, self._G) if prob.G is None else prob.G
         W = self.W if prob.weights is None else prob.weights
         Gw = G * W[:, None]
         # Eq. 14 as 1/2 f'Pf + q'f: P = 2(w1 G'WG + w2 I), q = -2(w1 G'W F_d + w2 f0)
-        H = Gw.T @ G
+        H = np.dot(Gw.T, G, out=self._H)
         H *= 2.0 * self.w1
-        H += (2.0 * self.w2) * self._eye
-        self._P_data[:] = H[self._P_rows, self._P_cols]
-        np.multiply(Gw.T @ prob.wrench_desired, -2.0 * self.w1, out=self._q)
-        self._q -= (2.0 * self.w2) * prob.f0
+        self._H_diag += 2.0 * self.w2
+        self._P_data = H.take(self._P_flat)
+        q = self._q
+        np.multiply(np.dot(Gw.T, prob.wrench_desired), -2.0 * self.w1, out=q)
+        q -= (2.0 * self.w2) * prob.f0
         A = self._A_full
         A[:N_MOTORS] = prob.T
-        A[N_MOTORS : 2 * N_MOTORS] = -prob.T
-        self._A_data[:] = A[self._A_rows, self._A_cols]
-        b = self._b
-        lim = np.maximum(prob.motor_limit, 0.0)
-        b[:N_MOTORS] = lim
-        b[N_MOTORS : 2 * N_MOTORS] = lim
-        b[self._fz0 + 1 : self._fz0 + 2 * N_POINTS : 2] = np.minimum(prob.fz_ub, self.fz_max)
+        np.negative(prob.T, out=A[N_MOTORS : 2 * N_MOTORS])
+        self._A_data = A.take(self._A_flat)
+        # b in row order: +-T f <= lim, friction rows <= 0, then per point -f_z <= 0, f_z <= f_ub
+        lim = np.maximum(prob.motor_limit, 0.0).tolist()
+        fz_rows = [0.0] * (2 * N_POINTS)
+        fz_rows[1::2] = np.minimum(prob.fz_ub, self.fz_max).tolist()
+        b_data = lim + lim + self._b_friction + fz_rows
+        # lists: the binding reads a list much faster than a numpy array (same values)
+        P_data, q_data, A_data = self._P_data.tolist(), q.tolist(), self._A_data.tolist()
+        solver = self._solver
         t0 = time.perf_counter()
-        self._solver.update(P=self._P_data, q=self._q, A=self._A_data, b=b)
-        sol = self._solver.solve()
+        solver.update(P=P_data, q=q_data, A=A_data, b=b_data)
+        sol = solver.solve()
         dt = time.perf_counter() - t0
         status = str(sol.status)
         ok = status == "Solved" or status == "AlmostSolved"
-        f = np.asarray(sol.x, dtype=float)
-        if ok and not np.isfinite(f).all():
+        x = sol.x  # a list
+        f = np.array(x, dtype=float)
+        if ok and not (math.isfinite(sum(x)) or np.isfinite(f).all()):  # finite sum: all finite
             ok = False
         return QPResult(f=f, ok=ok, status=status, iterations=int(sol.iterations), solve_time=dt)
 

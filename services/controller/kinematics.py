@@ -14,6 +14,15 @@ import numpy as np
 from common.robot import RobotModel
 
 
+def _index(idx: np.ndarray) -> slice | np.ndarray:
+    """Evenly spaced indices as a slice (a cheap view), anything else unchanged."""
+    idx = np.asarray(idx)
+    step = int(idx[1] - idx[0]) if len(idx) > 1 else 1
+    if len(idx) and step > 0 and np.array_equal(idx, idx[0] + step * np.arange(len(idx))):
+        return slice(int(idx[0]), int(idx[-1]) + 1, step)
+    return idx
+
+
 class RobotKinematics:
     def __init__(self, robot: RobotModel) -> None:
         self.robot = robot
@@ -25,8 +34,21 @@ class RobotKinematics:
         self.foot_sites = np.asarray(robot.foot_site_ids)
         self.dof = np.asarray(robot.dof_idx)
         self.qadr = np.asarray(robot.qpos_idx)
-        self._jacp = np.zeros((3, nv))
+        self._dof = _index(self.dof)
+        self._qadr = _index(self.qadr)
+        self._leg_dof = [_index(self.dof[5 * leg : 5 * leg + 5]) for leg in (0, 1)]
+        self._site_ids = [int(i) for i in (*self.contact_sites, *self.foot_sites)]
+        self._leg_points = [_index(self.contact_sites[2 * leg : 2 * leg + 2]) for leg in (0, 1)]
+        self._feet = _index(self.foot_sites)
+        self._jac = np.zeros((6, 3, nv))  # contact points, then foot sites (C-contiguous rows)
         self._bias = np.zeros(nv)
+        # views into MjData (the buffers live as long as self.d)
+        d = self.d
+        self._xmat_torso = d.xmat[self.torso].reshape(3, 3)
+        self._com_torso = d.subtree_com[self.torso]
+        self._site_xpos = d.site_xpos
+        self._qpos = d.qpos
+        self._qvel = d.qvel
         # outputs
         self.point_pos = np.zeros((4, 3))  # contact points (world)
         self.J_points = np.zeros((4, 3, 5))  # each point w.r.t. its own leg's joints
@@ -43,31 +65,37 @@ class RobotKinematics:
 
     def update(self, qpos: np.ndarray, qvel: np.ndarray, with_bias: bool = True) -> None:
         m, d = self.m, self.d
-        d.qpos[:] = qpos
-        d.qvel[:] = qvel
+        self._qpos[:] = qpos
+        self._qvel[:] = qvel
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        self.q[:] = qpos[self.qadr]
-        self.qd[:] = qvel[self.dof]
-        self.R[:] = d.xmat[self.torso].reshape(3, 3)
+        self.q[:] = qpos[self._qadr]
+        self.qd[:] = qvel[self._dof]
         R = self.R
-        self.rpy[0] = math.atan2(R[2, 1], R[2, 2])
-        self.rpy[1] = -math.asin(max(-1.0, min(1.0, R[2, 0])))
-        self.rpy[2] = math.atan2(R[1, 0], R[0, 0])
-        self.omega_world[:] = R @ qvel[3:6]  # free-joint angular velocity is in the body frame
-        self.com[:] = d.subtree_com[self.torso]
-        jacp = self._jacp
-        for i, sid in enumerate(self.contact_sites):
-            mujoco.mj_jacSite(m, d, jacp, None, int(sid))
-            leg = i // 2
-            self.J_points[i] = jacp[:, self.dof[5 * leg : 5 * leg + 5]]
-            self.point_pos[i] = d.site_xpos[sid]
-        for side, sid in enumerate(self.foot_sites):
-            mujoco.mj_jacSite(m, d, jacp, None, int(sid))
-            self.J_feet[side] = jacp[:, self.dof[5 * side : 5 * side + 5]]
-            self.J_feet_base[side] = jacp[:, :6]
-            self.foot_pos[side] = d.site_xpos[sid]
+        R[:] = self._xmat_torso
+        r = R.tolist()
+        self.rpy[:] = (
+            math.atan2(r[2][1], r[2][2]),
+            -math.asin(max(-1.0, min(1.0, r[2][0]))),
+            math.atan2(r[1][0], r[0][0]),
+        )
+        # free-joint angular velocity is in the body frame
+        np.dot(R, qvel[3:6], out=self.omega_world)
+        self.com[:] = self._com_torso
+        jac = self._jac
+        for k, sid in enumerate(self._site_ids):
+            mujoco.mj_jacSite(m, d, jac[k], None, sid)
+        left, right = self._leg_dof
+        self.J_points[:2] = jac[:2, :, left]
+        self.J_points[2:] = jac[2:4, :, right]
+        self.J_feet[0] = jac[4][:, left]
+        self.J_feet[1] = jac[5][:, right]
+        self.J_feet_base[:] = jac[4:, :, :6]
+        xpos = self._site_xpos
+        self.point_pos[:2] = xpos[self._leg_points[0]]
+        self.point_pos[2:] = xpos[self._leg_points[1]]
+        self.foot_pos[:] = xpos[self._feet]
         if with_bias:
             mujoco.mj_comVel(m, d)
             mujoco.mj_rne(m, d, 0, self._bias)
-            self.bias[:] = self._bias[self.dof]
+            self.bias[:] = self._bias[self._dof]

@@ -24,16 +24,6 @@ import numpy as np
 from common.messages import SIDES
 
 
-def _rz(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rx(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 class LegIK:
     def __init__(self, model: mujoco.MjModel, joint_ranges: np.ndarray | None = None) -> None:
         self.hip = []  # gimbal point in the torso frame, per side
@@ -62,21 +52,70 @@ class LegIK:
         foot_yaw: float,
     ) -> np.ndarray:
         """Joint angles (5,) that put the foot-centre site at p_site (world), sole level."""
-        R = torso_R
-        R_foot = _rz(foot_yaw)  # first guess: sole level with the desired yaw
-        q = np.zeros(5)
-        for _ in range(2):
-            ankle_w = p_site - R_foot @ self.site[side]
-            ankle_t = R.T @ (ankle_w - torso_pos)
-            torso_yaw = math.atan2(R[1, 0], R[0, 0])
-            q1 = (foot_yaw - torso_yaw + math.pi) % (2.0 * math.pi) - math.pi
-            q1 = min(max(q1, self.lo[0]), self.hi[0])
-            v = _rz(-q1) @ (ankle_t - self.hip[side])
-            q2 = math.atan2(v[1], -v[2])
-            q2 = min(max(q2, self.lo[1]), self.hi[1])
-            wx = v[0]
-            wz = -math.hypot(v[1], v[2])
-            L1, L2 = self.L1, self.L2
+        p = np.asarray(p_site, dtype=float).tolist()
+        return np.array(self._solve(side, p, self._pose(torso_pos, torso_R), foot_yaw))
+
+    def solve_with_rate(
+        self,
+        side: int,
+        p_site: np.ndarray,
+        v_site: np.ndarray,
+        dt: float,
+        torso_pos: np.ndarray,
+        torso_R: np.ndarray,
+        foot_yaw: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """solve() at p_site, and the joint velocity (5,) that moves the site with v_site
+        (relative to the torso), by a finite difference over dt: (q(p + v dt) - q(p)) / dt."""
+        px, py, pz = np.asarray(p_site, dtype=float).tolist()
+        vx, vy, vz = np.asarray(v_site, dtype=float).tolist()
+        pose = self._pose(torso_pos, torso_R)
+        q = self._solve(side, [px, py, pz], pose, foot_yaw)
+        q2 = self._solve(side, [px + vx * dt, py + vy * dt, pz + vz * dt], pose, foot_yaw)
+        return np.array(q), np.array([(b - a) / dt for a, b in zip(q, q2, strict=True)])
+
+    def _pose(self, torso_pos: np.ndarray, torso_R: np.ndarray) -> tuple[list, list, list]:
+        """Torso pose and the joint ranges as plain floats for ``_solve``."""
+        return (
+            np.asarray(torso_pos, dtype=float).tolist(),
+            np.asarray(torso_R, dtype=float).tolist(),
+            [self.lo.tolist(), self.hi.tolist()],
+        )
+
+    def _solve(
+        self, side: int, p_site: list, pose: tuple[list, list, list], foot_yaw: float
+    ) -> tuple[float, float, float, float, float]:
+        """The IK in scalar arithmetic (3x3 numpy products cost more than they compute).
+
+        Rotations written out: R_z(a) = [[c, -s, 0], [s, c, 0], [0, 0, 1]],
+        R_x(a) = [[1, 0, 0], [0, c, -s], [0, s, c]], R_y(a) = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
+        """
+        px, py, pz = p_site
+        (tx, ty, tz), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), (lo, hi) = pose
+        sx, sy, sz = self.site[side].tolist()
+        hx, hy, hz = self.hip[side].tolist()
+        L1, L2 = self.L1, self.L2
+        # yaw = desired foot yaw relative to the torso (the same in both passes)
+        torso_yaw = math.atan2(r10, r00)
+        q1 = (foot_yaw - torso_yaw + math.pi) % (2.0 * math.pi) - math.pi
+        q1 = min(max(q1, lo[0]), hi[0])
+        c1, s1 = math.cos(q1), math.sin(q1)
+        cm, sm = math.cos(-q1), math.sin(-q1)
+        m20, n21 = r20 * c1 + r21 * s1, -r20 * s1 + r21 * c1  # last row of R R_z(q1)
+        # R_foot @ site, first guess R_foot = R_z(foot_yaw): sole level with the desired yaw
+        c, s = math.cos(foot_yaw), math.sin(foot_yaw)
+        fx, fy, fz = c * sx - s * sy, s * sx + c * sy, sz
+        for it in range(2):
+            ax, ay, az = px - fx - tx, py - fy - ty, pz - fz - tz  # ankle - torso (world)
+            # ankle in the torso frame: R^T (ankle_w - torso_pos), minus the gimbal point
+            ux = r00 * ax + r10 * ay + r20 * az - hx
+            uy = r01 * ax + r11 * ay + r21 * az - hy
+            uz = r02 * ax + r12 * ay + r22 * az - hz
+            vx, vy, vz = cm * ux - sm * uy, sm * ux + cm * uy, uz  # R_z(-q1) u
+            q2 = math.atan2(vy, -vz)
+            q2 = min(max(q2, lo[1]), hi[1])
+            wx = vx
+            wz = -math.hypot(vy, vz)
             d = math.hypot(wx, wz)
             d = min(max(d, abs(L1 - L2) + 1e-4), L1 + L2 - 1e-5)
             c4 = (d * d - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
@@ -84,12 +123,26 @@ class LegIK:
             alpha = math.atan2(-wx, -wz)
             beta = math.atan2(L2 * math.sin(q4), L1 + L2 * math.cos(q4))
             q3 = alpha - beta
-            M = R @ _rz(q1) @ _rx(q2)
-            theta = math.atan2(M[2, 0], M[2, 2])  # total pitch that levels the sole
+            # M = R R_z(q1) R_x(q2); its last row gives the total pitch that levels the sole
+            c2, s2 = math.cos(q2), math.sin(q2)
+            theta = math.atan2(m20, -n21 * s2 + r22 * c2)
             q5 = theta - q3 - q4
-            q[:] = (q1, q2, q3, q4, q5)
-            # the orientation the foot actually gets (roll cannot be chosen)
+            if it == 1:
+                break
+            # the orientation the foot actually gets (roll cannot be chosen):
+            # R_foot @ site = M (R_y(theta) site)
             c, s = math.cos(theta), math.sin(theta)
-            R_foot = M @ np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-        np.clip(q, self.lo, self.hi, out=q)
-        return q
+            ex, ey, ez = c * sx + s * sz, sy, -s * sx + c * sz
+            ey, ez = c2 * ey - s2 * ez, s2 * ey + c2 * ez  # R_x(q2)
+            ex, ey = c1 * ex - s1 * ey, s1 * ex + c1 * ey  # R_z(q1)
+            fx = r00 * ex + r01 * ey + r02 * ez
+            fy = r10 * ex + r11 * ey + r12 * ez
+            fz = r20 * ex + r21 * ey + r22 * ez
+        # clip to the joint ranges (q1, q2 already are)
+        return (
+            q1,
+            q2,
+            min(max(q3, lo[2]), hi[2]),
+            min(max(q4, lo[3]), hi[3]),
+            min(max(q5, lo[4]), hi[4]),
+        )

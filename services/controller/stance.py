@@ -22,6 +22,9 @@ def stance_torque(
     (hip yaw holds the foot heading; light damping elsewhere).
     """
     a = 2 * leg
-    tau = -(J_points[a].T @ f[3 * a : 3 * a + 3] + J_points[a + 1].T @ f[3 * a + 3 : 3 * a + 6])
+    tau = -(
+        np.dot(J_points[a].T, f[3 * a : 3 * a + 3])
+        + np.dot(J_points[a + 1].T, f[3 * a + 3 : 3 * a + 6])
+    )
     tau += kp * (q_posture - q) - kd * qd  # Eq. 15
     return tau

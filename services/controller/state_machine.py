@@ -19,6 +19,7 @@ Rules (docs/controller.md):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,7 +68,7 @@ class WalkingStateMachine:
         self,
         t: float,
         ref: Reference | None,
-        foot_force: np.ndarray,
+        foot_force: Sequence[float] | np.ndarray,
         foot_pos: np.ndarray,
     ) -> None:
         """Advance on one tick. foot_force: (2,) measured normal force per foot."""
@@ -106,7 +107,9 @@ class WalkingStateMachine:
         self.state = "ssp"
         self.events.append(("step_start", {"swing": swing, "step_index": int(ref.step_index)}))
 
-    def _update_swing(self, t: float, ref: Reference | None, foot_force: np.ndarray) -> None:
+    def _update_swing(
+        self, t: float, ref: Reference | None, foot_force: Sequence[float] | np.ndarray
+    ) -> None:
         st = self.step
         assert st is not None
         ref_in_step = (

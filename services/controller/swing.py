@@ -8,7 +8,7 @@ import numpy as np
 
 
 def swing_xy(s: float, p_i: np.ndarray, p_f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cosine blend from p_i to p_f; returns (p(s), dp/ds)."""  # Eq. 16
+    """Cosine blend from p_i to p_f; returns (p(s), dp/ds). Arrays or plain floats."""  # Eq. 16
     s = min(max(s, 0.0), 1.0)
     c = math.cos(math.pi * s)
     p = 0.5 * ((1.0 + c) * p_i + (1.0 - c) * p_f)
@@ -39,13 +39,15 @@ def swing_target(
     pressed in (a touchdown that does not happen exactly at s = 1 is then measured, not
     missed). Returns (pos (3,), vel (3,)).
     """
-    xy, dxy = swing_xy(s, p_i[:2], p_f[:2])
-    z, dz = swing_z(s, float(p_i[2]), z_cl)
+    (xi, yi, zi), (xf, yf) = p_i.tolist(), p_f[:2].tolist()
+    x, dx = swing_xy(s, xi, xf)  # per coordinate in floats (cheaper than 2-vectors)
+    y, dy = swing_xy(s, yi, yf)
+    z, dz = swing_z(s, zi, z_cl)
     if descent:
         sc = min(max(s, 0.0), 1.0)
         c = math.cos(math.pi * sc)
         z -= 0.5 * (1.0 - c) * descent  # same blend as Eq. 16, from 0 to -descent
         dz -= 0.5 * math.pi * math.sin(math.pi * sc) * descent
-    pos = np.array([xy[0], xy[1], z])
-    vel = np.array([dxy[0], dxy[1], dz]) * s_rate
+    pos = np.array([x, y, z])
+    vel = np.array([dx * s_rate, dy * s_rate, dz * s_rate])
     return pos, vel

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,14 +36,20 @@ class TorsoPD:
         level, so the Euler-rate to angular-velocity map is taken as identity, and the
         torque is expressed in the world frame like the QP's wrench map).
         """
-        e_p = np.clip(p_d - p, -self.max_pos_error, self.max_pos_error)
-        e_r = rpy_d - rpy
-        e_r[2] = (e_r[2] + np.pi) % (2.0 * np.pi) - np.pi  # yaw wraps
-        e_r = np.clip(e_r, -self.max_rot_error, self.max_rot_error)
-        out = np.empty(6)
-        out[:3] = self.kp[:3] * e_p + self.kd[:3] * (v_d - v)  # Eq. 13
-        out[3:] = self.kp[3:] * e_r - self.kd[3:] * omega_world
-        out[0] += self.ff_gain * force_ff[0]
-        out[1] += self.ff_gain * force_ff[1]
+        lim_p, lim_r = self.max_pos_error, self.max_rot_error
+        kp, kd = self.kp.tolist(), self.kd.tolist()
+        p, v, rpy, w = p.tolist(), v.tolist(), rpy.tolist(), omega_world.tolist()
+        p_d, v_d, rpy_d = p_d.tolist(), v_d.tolist(), rpy_d.tolist()
+        out = [0.0] * 6
+        for i in range(3):
+            e_p = min(max(p_d[i] - p[i], -lim_p), lim_p)
+            out[i] = kp[i] * e_p + kd[i] * (v_d[i] - v[i])  # Eq. 13
+            e_r = rpy_d[i] - rpy[i]
+            if i == 2:
+                e_r = (e_r + math.pi) % (2.0 * math.pi) - math.pi  # yaw wraps
+            e_r = min(max(e_r, -lim_r), lim_r)
+            out[3 + i] = kp[3 + i] * e_r - kd[3 + i] * w[i]
+        out[0] += self.ff_gain * float(force_ff[0])
+        out[1] += self.ff_gain * float(force_ff[1])
         out[2] += self.mass * self.g
-        return out
+        return np.array(out)
