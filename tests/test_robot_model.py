@@ -23,6 +23,7 @@ from common.robot import (
     motor_to_joint_torque,
     motor_velocity,
     torque_speed_limit,
+    torque_speed_limits,
 )
 
 
@@ -146,6 +147,21 @@ def test_torque_speed_limit() -> None:
     assert lim == pytest.approx([15.0, 11.42, 11.42, 15 - 0.358 * 41, 0.0])
     assert (lim <= 17.2).all()
     assert torque_speed_limit(np.zeros((2, 10))).shape == (2, 10)
+
+
+def _clip_reference(motor_vel: np.ndarray) -> np.ndarray:
+    """The formula as first written (np.clip), the reference of the faster forms."""
+    return np.clip(15.0 - 0.358 * np.abs(motor_vel), 0.0, 17.2)
+
+
+def test_torque_speed_limit_forms_agree_to_the_bit() -> None:
+    rng = np.random.default_rng(7)
+    edge = [0.0, -0.0, 15 / 0.358, -15 / 0.358, np.nextafter(15 / 0.358, 0), 1e300, np.inf]
+    w = np.concatenate([rng.normal(0.0, 30.0, 5000), edge, [-np.inf, np.nan]])
+    ref = _clip_reference(w)
+    assert torque_speed_limit(w).tobytes() == ref.tobytes()
+    assert np.array(torque_speed_limits(w.tolist())).tobytes() == ref.tobytes()
+    assert float(torque_speed_limit(3.0)) == torque_speed_limits([3.0])[0]
 
 
 def test_joint_axes_make_the_stand_a_bent_knee_stance(robot) -> None:

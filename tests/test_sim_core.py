@@ -236,3 +236,78 @@ def test_physics_warning_is_a_fault_event_and_the_state_stays_finite() -> None:
     assert events[0].payload["reason"] == "physics_warning"
     assert core.counters["physics_warnings"] >= 1
     assert np.isfinite(st.qpos).all() and np.isfinite(st.qvel).all()
+
+
+def _numpy_motor_reference(command: np.ndarray, motor_vel: np.ndarray) -> np.ndarray:
+    """The motor model as first written with numpy calls: the reference of the float one."""
+    tau = np.array(command, dtype=float)
+    tau[~np.isfinite(tau)] = 0.0
+    lim = np.clip(15.0 - 0.358 * np.abs(motor_vel), 0.0, 17.2)
+    if (np.abs(tau) > lim).any():
+        np.clip(tau, -lim, lim, out=tau)
+    return tau
+
+
+def test_motor_model_matches_the_numpy_formulation_to_the_bit() -> None:
+    from services.sim.motor_model import MotorModel
+
+    rng = np.random.default_rng(3)
+    motors = MotorModel()
+    for i in range(3000):
+        command = rng.normal(0.0, 20.0, 10)
+        motor_vel = rng.normal(0.0, 30.0, 10)
+        if i % 7 == 0:  # the edges: zero limits, signed zeros, non-finite entries
+            motor_vel[:3] = [50.0, -50.0, 15 / 0.358]
+            command[:4] = [-0.0, 0.0, np.nan, -np.inf]
+        ref = _numpy_motor_reference(command, motor_vel)
+        assert motors.apply(command, motor_vel).tobytes() == ref.tobytes()
+        assert motors.limit.tobytes() == torque_speed_limit(motor_vel).tobytes()
+    assert motors.nonfinite == 3000 // 7 + 1 and motors.saturated > 1000
+
+
+def test_state_owns_its_arrays_and_reads_the_right_rows() -> None:
+    """RobotState is built from live mjData views (no copies): it must still own its data."""
+    core = SimCore()
+    st = run(core, 20)
+    before = st.to_bytes()
+    run(core, 20)
+    assert st.to_bytes() == before
+    d = core.data
+    assert np.array_equal(core.state().foot_pos, d.site_xpos[ROBOT.foot_site_ids])
+    assert np.array_equal(core.state().foot_quat, d.xquat[ROBOT.foot_body_ids])
+    assert np.array_equal(core.state().com_pos, d.subtree_com[ROBOT.torso_body_id])
+
+
+def test_counters_are_gathered_when_asked() -> None:
+    core = SimCore()
+    core.step(None)
+    core.step(MotorCommand(mode=99))
+    core.step(MotorCommand(torque=np.full(10, np.nan)))
+    core.step(MotorCommand(torque=np.full(10, 100.0)))
+    assert core.counters == {
+        "nonfinite_commands": 1,
+        "saturated_ticks": 1,
+        "damping_ticks": 2,
+        "physics_warnings": 0,
+        "bad_mode": 1,
+    }
+
+
+def test_contact_forces_match_a_direct_computation() -> None:
+    """The remembered contact classification and the float sums against mj_contactForce."""
+    import mujoco
+
+    core = SimCore()
+    run(core, 300)
+    d, f6 = core.data, np.zeros(6)
+    mujoco.mj_forward(core.model, d)  # contacts and their forces of one and the same state
+    expected = np.zeros((4, 3))
+    cp_of = {int(g): i for i, g in enumerate(ROBOT.contact_geom_ids)}
+    for i in range(d.ncon):
+        g1, g2 = (int(g) for g in d.contact.geom[i])
+        if g1 == ROBOT.floor_geom_id and g2 in cp_of:
+            mujoco.mj_contactForce(core.model, d, i, f6)
+            expected[cp_of[g2]] += d.contact.frame[i].reshape(3, 3).T @ f6[:3]
+    core._contact_forces()
+    assert (expected[:, 2] > 10.0).all()
+    assert np.allclose(core._cf, expected, rtol=1e-12, atol=1e-12)

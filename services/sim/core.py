@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -27,12 +28,34 @@ from common.robot import RobotModel, load_robot
 from services.sim.config import SimConfig
 from services.sim.motor_model import MotorModel
 
+_TORQUE, _DAMPING, _ZERO = ControlMode.TORQUE, ControlMode.DAMPING, ControlMode.ZERO
+_MAX_FOOT_CONTACTS = 16  # contacts of the floor with the toe/heel spheres taken per step
+_MAX_CONTACT_SETS = 1024  # distinct contact lists remembered (a bound, never reached standing)
+
 
 @dataclass
 class SimEvent:
     kind: str  # an EVENT_KINDS name: fall, push, estop, reset, fault
     tick: int
     payload: dict = field(default_factory=dict)
+
+
+class _Contacts(NamedTuple):
+    """What a list of contacts means for the sim, from its geom pairs alone."""
+
+    # (contact index, contact point, sign) of the first _MAX_FOOT_CONTACTS floor-sphere
+    # contacts; sign -1.0 when the floor is geom2 (the normal points from geom1 to geom2)
+    feet: tuple[tuple[int, int, float], ...]
+    other: int  # the first other geom touching the floor (a fall), -1 if none
+
+
+def _rows(arr: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """A view of the rows ``ids`` (two distinct indices) of ``arr``: ``arr[ids]`` without
+    the copy, so a RobotState can be built from it every tick at no cost."""
+    i0, i1 = (int(i) for i in ids)
+    if i0 == i1:
+        raise ValueError(f"sim: rows {i0} and {i1} must differ")
+    return arr[i0 :: i1 - i0][:2]  # a strided view: rows i0 and i1, either order
 
 
 class SimCore:
@@ -43,59 +66,77 @@ class SimCore:
         self.model: mujoco.MjModel = copy.copy(self.robot.model)
         self.model.opt.timestep = self.cfg.timing.dt
         self.data = mujoco.MjData(self.model)
-        self._warn_count = self.data.warning.number
+        d = self.data
         r = self.robot
         self.dt = float(self.model.opt.timestep)
         self._dof = np.asarray(r.dof_idx)
         self._torso = r.torso_body_id
         self._floor = r.floor_geom_id
-        self._foot_sites = np.asarray(r.foot_site_ids)
-        self._foot_bodies = np.asarray(r.foot_body_ids)
         # geom id -> contact point index (CONTACT_POINTS order), -1 for every other geom
-        self._geom_cp = np.full(self.model.ngeom, -1, dtype=int)
-        self._geom_cp[np.asarray(r.contact_geom_ids)] = np.arange(4)
+        geom_cp = np.full(self.model.ngeom, -1, dtype=int)
+        geom_cp[np.asarray(r.contact_geom_ids)] = np.arange(4)
+        self._geom_cp: list[int] = geom_cp.tolist()
+        self._contact_sets: dict[bytes, _Contacts] = {}
+        # Views into mjData, made once: an mjData attribute builds a new array object on
+        # every access, and its buffers never move (mj_resetData* rewrites them in place).
+        self._qpos = d.qpos
+        self._qvel = d.qvel
+        self._ctrl = d.ctrl
+        self._motor_vel = d.actuator_velocity  # tendon velocity = motor velocity
+        self._torso_xfrc = d.xfrc_applied[self._torso]
+        self._torso_zz = d.xmat[self._torso, 8:9]  # z component of the torso z axis
+        self._com_pos = d.subtree_com[self._torso]
+        self._com_vel = d.subtree_linvel[self._torso]
+        self._foot_pos = _rows(d.site_xpos, r.foot_site_ids)
+        self._foot_quat = _rows(d.xquat, r.foot_body_ids)
+        self._warn_count = d.warning.number
         self.motors = MotorModel(len(r.actuator_ids))
-        self._motor_vel = np.zeros(len(r.actuator_ids))
         self._joint_vel = np.zeros(len(r.dof_idx))
         self._cf = np.zeros((4, 3))
+        self._cf_flat = self._cf.reshape(12)  # a view
         self._f6 = np.zeros(6)
-        self._cf_rows = np.zeros((16, 4))  # force (contact frame) and sign per foot contact
-        self._cf_idx = np.zeros(16, dtype=int)
-        self._cf_cp = np.zeros(16, dtype=int)
         self._push_force = np.zeros(6)
         self._push_ticks = 0
         self._state: RobotState | None = None
         self._warnings = 0
+        self._warn_seen = b""  # warning counts at the last check (bytes: a cheap compare)
+        self._damping_ticks = 0
+        self._physics_warnings = 0
+        self._bad_mode = 0
         self.tick = 0
         self.estopped = False
         self.fallen = False
         self.fall_reason = ""
         self.events: list[SimEvent] = []
-        self.counters: dict[str, int] = {
-            "nonfinite_commands": 0,
-            "saturated_ticks": 0,
-            "damping_ticks": 0,
-            "physics_warnings": 0,
-            "bad_mode": 0,
-        }
         self._reset_physics(self.cfg.sim.keyframe)
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Health counters, gathered when asked (Health runs at a few Hz, the tick at 1 kHz)."""
+        return {
+            "nonfinite_commands": self.motors.nonfinite,
+            "saturated_ticks": self.motors.saturated,
+            "damping_ticks": self._damping_ticks,
+            "physics_warnings": self._physics_warnings,
+            "bad_mode": self._bad_mode,
+        }
 
     # -- state --------------------------------------------------------------------------
     def state(self) -> RobotState:
         """RobotState of the current tick (built once per tick)."""
         if self._state is None:
-            d = self.data
+            # No copies: a RobotState copies its arrays into its own read-only block.
             self._state = RobotState(
                 tick=self.tick,
                 t=self.tick * self.dt,
-                qpos=d.qpos.copy(),
-                qvel=d.qvel.copy(),
-                motor_torque=self.motors.torque.copy(),
-                contact_force=self._cf.copy(),
-                com_pos=d.subtree_com[self._torso].copy(),
-                com_vel=d.subtree_linvel[self._torso].copy(),
-                foot_pos=d.site_xpos[self._foot_sites],
-                foot_quat=d.xquat[self._foot_bodies],
+                qpos=self._qpos,
+                qvel=self._qvel,
+                motor_torque=self.motors.torque,
+                contact_force=self._cf,
+                com_pos=self._com_pos,
+                com_vel=self._com_vel,
+                foot_pos=self._foot_pos,
+                foot_quat=self._foot_quat,
                 fallen=self.fallen,
             )
         return self._state
@@ -104,78 +145,112 @@ class SimCore:
     def step(self, command: MotorCommand | None) -> RobotState:
         """Apply ``command`` (None: no valid command -> joint damping) for one step."""
         m, d = self.model, self.data
-        np.copyto(self._motor_vel, d.actuator_velocity)  # tendon velocity = motor velocity
-        np.take(d.qvel, self._dof, out=self._joint_vel)
+        motor_vel = self._motor_vel
         if self.estopped:
             tau = self._damp(self.cfg.sim.estop_damping)
         elif command is None:
             tau = self._damp(self.cfg.sim.stale_damping)
-        elif command.mode == ControlMode.TORQUE:
-            tau = self.motors.apply(command.torque, self._motor_vel)
-        elif command.mode == ControlMode.DAMPING:
-            tau = self._damp(self.cfg.sim.estop_damping)
-        elif command.mode == ControlMode.ZERO:
-            tau = self.motors.zero()
         else:
-            self.counters["bad_mode"] += 1
-            tau = self._damp(self.cfg.sim.estop_damping)
-        d.ctrl[:] = tau
+            mode = command.mode
+            if mode == _TORQUE:
+                tau = self.motors.apply(command.torque, motor_vel)
+            elif mode == _DAMPING:
+                tau = self._damp(self.cfg.sim.estop_damping)
+            elif mode == _ZERO:
+                tau = self.motors.zero()
+            else:
+                self._bad_mode += 1
+                tau = self._damp(self.cfg.sim.estop_damping)
+        np.copyto(self._ctrl, tau)
         if self._push_ticks > 0:
-            d.xfrc_applied[self._torso] = self._push_force
+            np.copyto(self._torso_xfrc, self._push_force)
             self._push_ticks -= 1
         else:
-            d.xfrc_applied[self._torso] = 0.0
+            self._torso_xfrc.fill(0.0)
         mujoco.mj_step2(m, d)
         self._contact_forces()  # contacts of state k, forces of the step k -> k + 1
         mujoco.mj_step1(m, d)
         mujoco.mj_subtreeVel(m, d)
         self.tick += 1
         self._state = None
-        self.counters["nonfinite_commands"] = self.motors.nonfinite
-        self.counters["saturated_ticks"] = self.motors.saturated
         self._check_warnings()
         self._check_fall()
         return self.state()
 
     def _damp(self, c: float) -> np.ndarray:
-        self.counters["damping_ticks"] += 1
+        self._damping_ticks += 1
+        np.take(self._qvel, self._dof, out=self._joint_vel)
         return self.motors.damping(self._joint_vel, self._motor_vel, c)
 
-    def _contact_forces(self) -> None:
-        """World-frame force of the floor on each toe/heel sphere (CONTACT_POINTS order)."""
-        cf = self._cf
-        cf[:] = 0.0
-        d = self.data
-        if d.ncon == 0:
-            return
-        rows = self._cf_rows
-        k = 0
-        for i, (g1, g2) in enumerate(d.contact.geom.tolist()):
-            if g1 == self._floor:
-                cp, sign = self._geom_cp[g2], 1.0  # the normal points from geom1 to geom2
-            elif g2 == self._floor:
-                cp, sign = self._geom_cp[g1], -1.0
+    def _contacts(self) -> _Contacts:
+        """The meaning of the current contact list, remembered by its geom pairs.
+
+        A standing or walking robot cycles through a handful of contact lists, so the
+        classification (a Python loop over the contacts) runs once per distinct list.
+        """
+        key = self.data.contact.geom.tobytes()  # (ncon, 2) geom ids: the whole input
+        found = self._contact_sets.get(key)
+        if found is None:
+            if len(self._contact_sets) >= _MAX_CONTACT_SETS:
+                self._contact_sets.clear()
+            found = self._contact_sets[key] = self._classify(self.data.contact.geom.tolist())
+        return found
+
+    def _classify(self, pairs: list[list[int]]) -> _Contacts:
+        floor, geom_cp = self._floor, self._geom_cp
+        feet: list[tuple[int, int, float]] = []
+        other = -1
+        for i, (g1, g2) in enumerate(pairs):
+            if g1 == floor:
+                g, sign = g2, 1.0  # the normal points from geom1 to geom2
+            elif g2 == floor:
+                g, sign = g1, -1.0
             else:
                 continue
-            if cp < 0 or k == rows.shape[0]:
-                continue
-            mujoco.mj_contactForce(self.model, d, i, self._f6)
-            rows[k, :3] = self._f6[:3]
-            rows[k, 3] = sign
-            self._cf_idx[k] = i
-            self._cf_cp[k] = cp
-            k += 1
-        if k:
-            frames = d.contact.frame[self._cf_idx[:k]].reshape(k, 3, 3)
+            cp = geom_cp[g]
+            if cp >= 0:
+                if len(feet) < _MAX_FOOT_CONTACTS:
+                    feet.append((i, cp, sign))
+            elif other < 0:
+                other = g
+        return _Contacts(tuple(feet), other)
+
+    def _contact_forces(self) -> None:
+        """World-frame force of the floor on each toe/heel sphere (CONTACT_POINTS order).
+
+        Plain float arithmetic: with four contacts the numpy version spent its time in
+        call overhead. The sums run in the order einsum and np.add.at ran them (each
+        component f0 r0 + f1 r1 + f2 r2, then the contacts of a sphere in contact order), so
+        the forces are the same to the bit.
+        """
+        feet = self._contacts().feet if self.data.ncon else ()
+        if not feet:
+            self._cf.fill(0.0)
+            return
+        m, d, f6 = self.model, self.data, self._f6
+        frames = d.contact.frame
+        acc = [0.0] * 12
+        for i, cp, sign in feet:
+            mujoco.mj_contactForce(m, d, i, f6)
+            f0, f1, f2 = f6.item(0) * sign, f6.item(1) * sign, f6.item(2) * sign
             # contact frame rows are the axes (normal first): world force = frame^T f
-            world = np.einsum("ni,nij->nj", rows[:k, :3] * rows[:k, 3:4], frames)
-            np.add.at(cf, self._cf_cp[:k], world)
+            r = frames[i].tolist()
+            j = 3 * cp
+            acc[j] += f0 * r[0] + f1 * r[3] + f2 * r[6]
+            acc[j + 1] += f0 * r[1] + f1 * r[4] + f2 * r[7]
+            acc[j + 2] += f0 * r[2] + f1 * r[5] + f2 * r[8]
+        self._cf_flat[:] = acc
 
     def _check_warnings(self) -> None:
-        total = int(self._warn_count.sum())  # a view into mjData.warning (no Python loop)
+        # Counts only change when MuJoCo warns: compare bytes (cheap) before summing.
+        seen = self._warn_count.tobytes()  # a view into mjData.warning
+        if seen == self._warn_seen:
+            return
+        self._warn_seen = seen
+        total = int(self._warn_count.sum())
         if total > self._warnings:
             names = [mujoco.mjtWarning(i).name for i, c in enumerate(self._warn_count) if c]
-            self.counters["physics_warnings"] += total - self._warnings
+            self._physics_warnings += total - self._warnings
             self._warnings = total
             self.events.append(
                 SimEvent("fault", self.tick, {"reason": "physics_warning", "warnings": names})
@@ -185,24 +260,19 @@ class SimCore:
         if self.fallen:
             return
         f = self.cfg.sim.fall
-        d = self.data
         reason = ""
-        height = float(d.qpos[2])
-        tilt = math.acos(max(-1.0, min(1.0, float(d.xmat[self._torso][8]))))
+        height = self._qpos.item(2)
+        tilt = math.acos(max(-1.0, min(1.0, self._torso_zz.item(0))))
         if height < f.min_torso_height:
             reason = "torso_height"
         elif tilt > f.max_tilt:
             reason = "tilt"
-        elif f.non_foot_contact:
-            for i in range(d.ncon):
-                g1, g2 = d.contact.geom[i]
-                other = g2 if g1 == self._floor else g1 if g2 == self._floor else -1
-                if other >= 0 and self._geom_cp[other] < 0:
-                    reason = "contact:" + (
-                        mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, other)
-                        or f"geom{other}"
-                    )
-                    break
+        elif f.non_foot_contact and self.data.ncon:
+            other = self._contacts().other
+            if other >= 0:
+                reason = "contact:" + (
+                    mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, other) or f"geom{other}"
+                )
         if reason:
             self.fallen = True
             self.fall_reason = reason
@@ -232,6 +302,7 @@ class SimCore:
         self._contact_forces()
         mujoco.mj_subtreeVel(m, d)
         self._warnings = int(self._warn_count.sum())
+        self._warn_seen = self._warn_count.tobytes()
         self.fallen = False
         self.fall_reason = ""
         self._state = None

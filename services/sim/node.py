@@ -59,19 +59,24 @@ class SimNode(Node):
         self.state_pub.put(st.replace(seq=self.state_pub.next_seq()))
 
     def loop_lockstep(self) -> None:
+        # The 1 kHz path: attributes bound once, and the cheap tests (events queued, tick
+        # budget reached) made here before calling out.
         clock = time.perf_counter
-        while not self.stopping.is_set():
+        core, cmd_in, stopping = self.core, self.cmd_in, self.stopping
+        max_ticks = self.cfg.sim.max_ticks
+        while not stopping.is_set():
             self.process_control()
-            self._publish_events()
+            if core.events:
+                self._publish_events()
             if self.paused:
-                self.stopping.wait(0.005)
+                stopping.wait(0.005)
                 continue
-            if self._done():
+            if max_ticks > 0 and self.steps >= max_ticks and self._done():
                 return
-            tick = self.core.tick
+            tick = core.tick
             self._publish_state()
             try:
-                cmd = self.cmd_in.wait_for(tick)
+                cmd = cmd_in.wait_for(tick)
             except LockstepTimeout:
                 if self.stopping.is_set():
                     return
@@ -86,7 +91,7 @@ class SimNode(Node):
                 self.set_state("active")
                 self.event("recovered", tick=tick, key=self.keys.motor_command)
             t0 = clock()
-            self.core.step(cmd)
+            core.step(cmd)
             self.steps += 1
             self.record_tick(clock() - t0)
 
