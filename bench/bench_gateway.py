@@ -119,7 +119,20 @@ def _realtime_cpu(endpoint: str) -> list[Row]:
     ]
 
 
-def _core_one(codec: str) -> list[float]:
+def _cpu_us(fn, n: int = N, warmup: int = 100) -> list[float]:
+    """Thread CPU time of each of ``n`` calls of ``fn`` [us] (not disturbed by other load)."""
+    for _ in range(warmup):
+        fn()
+    cpu = time.thread_time_ns
+    out = []
+    for _ in range(n):
+        c0 = cpu()
+        fn()
+        out.append((cpu() - c0) / 1e3)
+    return out
+
+
+def _core_one(codec: str, timer=time_us) -> list[float]:
     cfg = load(HmiGatewayConfig, overrides=[f'codec.name="{codec}"'], env={})
     core = GatewayCore(cfg)
     packets = iter(_packets(codec, N + 200))
@@ -133,7 +146,7 @@ def _core_one(codec: str) -> list[float]:
         core.set_robot_time(k * 1e-3)
         core.reply(k * 1e-3, v.human)
 
-    return time_us(one, N)
+    return timer(one, N)
 
 
 def _core_rows() -> list[Row]:
@@ -141,10 +154,19 @@ def _core_rows() -> list[Row]:
         row(f"gateway core per packet {codec} (validate+filter+codec)", _core_one(codec))
         for codec in ("tele-v1", "tello-hmi")
     ]
+    cpu_note = "CPU, not wall time"
+    samples = _core_one("tele-v1", _cpu_us)
+    out.append(row("gateway core per packet tele-v1, thread CPU", samples, note=cpu_note))
     pilot = make_core(load(PilotConfig, env={}))
     ticks = iter(range(10**9))
     samples = time_us(lambda: pilot.step(next(ticks), np.zeros(2), 0.0), N)
     out.append(row("pilot core tick (human model + scenario)", samples))
+    pilot = make_core(load(PilotConfig, env={}))
+    codec = Codec("tele-v1")
+    ticks = iter(range(10**9))
+    samples = _cpu_us(lambda: codec.encode_state(pilot.step(next(ticks), np.zeros(2), 0.0).sample))
+    name = "pilot core tick + encode (its node's _step), thread CPU"
+    out.append(row(name, samples, note=cpu_note))
     return out
 
 

@@ -37,7 +37,7 @@ def _pilot_states(n: int, x_h: float) -> list[HumanState]:
     return out
 
 
-def _tick_samples(n: int = 6000) -> tuple[list[float], list[float]]:
+def _tick_samples(n: int = 6000) -> tuple[list[float], list[float], list[float]]:
     core = ReferenceCore(ReferenceConfig())
     humans = _pilot_states(n, lip.p1_xh_for_speed(0.2, core.omega_h, 0.2, 0.125))
     robot = RobotState(
@@ -45,19 +45,22 @@ def _tick_samples(n: int = 6000) -> tuple[list[float], list[float]]:
         com_vel=np.array([0.1, 0.0, 0.0]),
         foot_pos=np.array([[0.0, 0.126, 0.0], [0.0, -0.126, 0.0]]),
     )
-    clock = time.perf_counter_ns
-    step_us, full_us = [], []
+    clock, cpu = time.perf_counter_ns, time.thread_time_ns
+    step_us, full_us, cpu_us = [], [], []
     for k, h in enumerate(humans):
+        c0 = cpu()
         t0 = clock()
         out = core.step(h, robot, k, k * 0.001)
         t1 = clock()
+        c1 = cpu()
         out.reference.to_bytes()
         out.haptic.to_bytes()
         t2 = clock()
         if k >= 500:  # after warm-up
             step_us.append((t1 - t0) / 1e3)
             full_us.append((t2 - t0) / 1e3)
-    return step_us, full_us
+            cpu_us.append((c1 - c0) / 1e3)
+    return step_us, full_us, cpu_us
 
 
 def _fit(n_samples: int) -> StepTimeFit:
@@ -73,9 +76,10 @@ def _fit(n_samples: int) -> StepTimeFit:
 
 def run() -> list[Row]:
     rows: list[Row] = []
-    step_us, full_us = _tick_samples()
+    step_us, full_us, cpu_us = _tick_samples()
     rows.append(row("reference core.step (walking, 1 kHz)", step_us, target="<= 100 us p50"))
     rows.append(row("reference core.step + encode Reference/HapticCommand", full_us))
+    rows.append(row("reference core.step, thread CPU", cpu_us, note="CPU, not wall time"))
     for n in (50, 150):
         fit = _fit(n)
         fit.refit()

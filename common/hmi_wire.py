@@ -18,6 +18,7 @@ from ``WIRE_REASONS``; value checks (finite, in range, seq order) are the gatewa
 
 from __future__ import annotations
 
+import operator
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -117,6 +118,7 @@ TELE_STATE_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
     ("wrench", (6,)),
 )
 TELE_STATE_NFLOAT = 27
+_TELE_STATE_VALUES = operator.attrgetter(*(name for name, _ in TELE_STATE_FIELDS))
 _TELE_HEAD = struct.Struct("<4sBBHId")  # magic, version, kind, flags, seq, time: 20 bytes
 _TELE_STATE = struct.Struct(f"<4sBBHId{TELE_STATE_NFLOAT}f")  # 128 bytes
 _TELE_HAPTIC = struct.Struct("<4sBBHId4f")  # 36 bytes
@@ -151,9 +153,9 @@ def encode_state_tele(s: HmiSample) -> bytes:
         flags |= STATE_CONTACT_VALID
         flags |= STATE_CONTACT_LEFT if s.contact[LEFT] else 0
         flags |= STATE_CONTACT_RIGHT if s.contact[RIGHT] else 0
-    floats = np.concatenate(
-        [np.asarray(getattr(s, name), dtype=float).ravel() for name, _ in TELE_STATE_FIELDS]
-    )
+    floats: list[float] = []
+    for value in _TELE_STATE_VALUES(s):
+        floats += np.asarray(value, dtype=float).ravel().tolist()
     body = _TELE_STATE.pack(
         TELE_MAGIC,
         TELE_VERSION,
@@ -161,7 +163,7 @@ def encode_state_tele(s: HmiSample) -> bytes:
         flags,
         (s.seq or 0) & 0xFFFFFFFF,
         float(s.time),
-        *floats.tolist(),
+        *floats,
     )
     return body + _CRC.pack(crc32(body))
 
@@ -170,6 +172,7 @@ def decode_state_tele(data: bytes) -> HmiSample:
     _tele_check(data, TELE_STATE_SIZE, KIND_STATE)
     _magic, _v, _k, flags, seq, t = _TELE_HEAD.unpack_from(data, 0)
     values = np.frombuffer(data, dtype="<f4", count=TELE_STATE_NFLOAT, offset=20).astype(float)
+    values.flags.writeable = False  # a decoded packet is read-only (its fields are views)
     out = HmiSample(
         time=t,
         seq=seq,
@@ -237,11 +240,20 @@ TELLO_HAPTIC_LEGACY_SIZE = TELLO_HAPTIC_NFLOAT * 4  # 48
 TELLO_LEGACY_SUM_END = 44  # legacy: sum of bytes 0..43 ...
 TELLO_LEGACY_SUM_AT = 44  # ... added into byte 44 (first byte of tare_arms)
 _TELLO_STATE = struct.Struct(f"<{TELLO_STATE_NFLOAT}f")
+# Where each float of the tele-v1 block (TELE_STATE_FIELDS) is in a tello-hmi state packet;
+# 40 is a zero appended after the 40 floats (no wrench on this wire).
+_TELLO_AS_TELE = np.array(
+    [1, 4, 2, 5, 3, 6, 16, 17, 18, 22, 23, 24, 19, 20, 21, 28, 29, 30, 25, 26, 27, *[40] * 6]
+)
 _TELLO_HAPTIC = struct.Struct(f"<{TELLO_HAPTIC_NFLOAT}f")
 
 
 def sum8(data: bytes | memoryview) -> int:
     """8-bit additive checksum: the sum of the bytes modulo 256."""
+    if len(data) <= 256:
+        # Adler-32's low half is 1 + the sum of the bytes modulo 65521, and 256 bytes sum
+        # to at most 65280: here that is the plain sum, computed in C.
+        return (zlib.adler32(data) - 1) & 0xFF
     return sum(data) & 0xFF
 
 
@@ -270,26 +282,27 @@ def decode_state_tello(data: bytes) -> HmiSample:
     got = sum8(memoryview(data)[:-1])
     if got != data[-1]:
         raise WireError("checksum", f"tello-hmi state: sum {got}, packet says {data[-1]}")
-    v = np.frombuffer(data, dtype="<f4", count=TELLO_STATE_NFLOAT).astype(float)
-    foot_pos = np.empty((2, 3))
-    foot_vel = np.empty((2, 3))
-    foot_pos[RIGHT], foot_pos[LEFT] = v[19:22], v[22:25]
-    foot_vel[RIGHT], foot_vel[LEFT] = v[25:28], v[28:31]
+    v = np.empty(TELLO_STATE_NFLOAT + 1)
+    v[:-1] = np.frombuffer(data, dtype="<f4", count=TELLO_STATE_NFLOAT)
+    v[-1] = 0.0  # the wrench: the tello-hmi layout has no force plate
+    v.flags.writeable = False  # a decoded packet is read-only (its fields are views)
+    fields = v[_TELLO_AS_TELE]  # the HumanState fields in the tele-v1 order (rows LEFT, RIGHT)
+    fields.flags.writeable = False
     return HmiSample(
         time=float(v[0]),
         seq=None,
-        com_pos=v[[1, 4]],
-        com_vel=v[[2, 5]],
-        cop=v[[3, 6]],
+        com_pos=fields[0:2],
+        com_vel=fields[2:4],
+        cop=fields[4:6],
         rotation=v[7:16].reshape(3, 3).T,
-        torso_rpy=v[16:19],
-        foot_pos=foot_pos,
-        foot_vel=foot_vel,
-        wrench=np.zeros(6),  # the tello-hmi layout has no force-plate wrench
+        torso_rpy=fields[6:9],
+        foot_pos=fields[9:15].reshape(2, 3),
+        foot_vel=fields[15:21].reshape(2, 3),
+        wrench=fields[21:27],
         contact=None,
         arms=v[31:39],
         dsp_trigger=float(v[39]),
-        values=v,
+        values=v[:-1],
     )
 
 

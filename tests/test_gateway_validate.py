@@ -143,3 +143,92 @@ def test_contact_hysteresis_from_foot_z() -> None:
         contacts.append(bool(val.check(w.encode_state_tello(s), SRC, 0.0).human.contact[0]))
     # swing only above 7 mm, contact again only below 4 mm
     assert contacts == [True, True, False, False, False, True, True]
+
+
+def _one_by_one(val: InboundValidator) -> InboundValidator:
+    """The same validator with its one-comparison fast path off: every check in turn."""
+    val._fast_limits = np.full(val._fast_limits.size, -1.0)
+    return val
+
+
+def _edge_values(rng: np.random.Generator, limit: float, dtype: type) -> float:
+    lim = float(dtype(limit))
+    return float(
+        rng.choice(
+            [
+                lim,
+                -lim,
+                float(np.nextafter(dtype(lim), dtype(np.inf))),
+                float(-np.nextafter(dtype(lim), dtype(np.inf))),
+                float(np.nextafter(dtype(lim), dtype(0))),
+                math.nan,
+                math.inf,
+                -math.inf,
+                0.0,
+                float(rng.uniform(-2.0, 2.0) * lim),
+            ]
+        )
+    )
+
+
+def _tele_sample(values: np.ndarray, time: float) -> w.HmiSample:
+    return w.HmiSample(
+        time=time,
+        seq=1,
+        com_pos=values[0:2],
+        com_vel=values[2:4],
+        cop=values[4:6],
+        torso_rpy=values[6:9],
+        foot_pos=values[9:15].reshape(2, 3),
+        foot_vel=values[15:21].reshape(2, 3),
+        wrench=values[21:27],
+        values=values,
+    )
+
+
+@pytest.mark.parametrize(
+    "sets, seen",
+    [
+        ((), {None, "nonfinite", "range"}),
+        (("ranges.cop=[0.8, 0.0]",), {None, "nonfinite", "range"}),
+        (("ranges.cop=[0.8, -0.1]",), {"nonfinite", "range"}),  # no fast path: all refused
+    ],
+)
+def test_the_fast_path_gives_the_reason_of_the_checks_one_by_one_tele(sets, seen) -> None:
+    fast, slow = _val("tele-v1", *sets), _one_by_one(_val("tele-v1", *sets))
+    rng = np.random.default_rng(7)
+    limits = np.abs(slow._limits)
+    reasons = set()
+    for _ in range(4000):
+        values = rng.uniform(-0.5, 0.5, 27) * limits
+        values[[11, 14]] = rng.uniform(0.0, 0.3, 2)  # foot z
+        for i in rng.choice(27, size=int(rng.integers(0, 3)), replace=False):
+            values[i] = _edge_values(rng, limits[i], np.float64)
+        if rng.random() < 0.2:
+            values[int(rng.choice([11, 14]))] = rng.choice([-0.05, -0.0500001, -0.2])
+        if rng.random() < 0.5:  # the cop's own range (zero or negative in some cases)
+            values[5] = rng.choice([0.0, 0.05, -0.05])
+        time = float(rng.choice([1.0, 0.0, -1e-9, 1.0e7, 1.0e7 + 1.0, math.nan, math.inf]))
+        s = _tele_sample(values, time)
+        reason = slow._check_values(s)
+        assert fast._check_values(s) == reason, (values, time)
+        reasons.add(reason)
+    assert reasons == seen
+
+
+def test_the_fast_path_gives_the_reason_of_the_checks_one_by_one_tello() -> None:
+    fast, slow = _val("tello-hmi"), _one_by_one(_val("tello-hmi"))
+    rng = np.random.default_rng(8)
+    good = w.encode_state_tello(state_sample("tello-hmi"))
+    limits = fast._packet_limits(load(HmiGatewayConfig, env={}))  # tello-hmi order
+    reasons = set()
+    for _ in range(3000):
+        floats = np.frombuffer(good, dtype="<f4", count=40).copy()
+        for i in rng.choice(40, size=int(rng.integers(0, 3)), replace=False):
+            floats[i] = np.float32(_edge_values(rng, limits[i], np.float32))
+        body = floats.astype("<f4").tobytes()
+        s = w.decode_state_tello(body + bytes([w.sum8(body)]))
+        reason = slow._check_values(s)
+        assert fast._check_values(s) == reason, floats
+        reasons.add(reason)
+    assert {None, "nonfinite", "range"} <= reasons

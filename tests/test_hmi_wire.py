@@ -230,3 +230,11 @@ def test_codec_refuses_unknown_names() -> None:
         w.Codec("tele-v2")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="allowed"):
         w.Codec("tello-hmi", "fancy")  # type: ignore[arg-type]
+
+
+def test_sum8_is_the_byte_sum_mod_256_at_every_length() -> None:
+    rng = np.random.default_rng(0)
+    for n in range(0, 600):
+        for data in (rng.integers(0, 256, n, np.uint8).tobytes(), b"\xff" * n):
+            assert w.sum8(data) == sum(data) % 256, n
+            assert w.sum8(memoryview(data)) == sum(data) % 256, n

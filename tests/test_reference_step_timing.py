@@ -123,3 +123,16 @@ def test_fit_refuses_to_leave_its_bounds_on_garbage():
             fit.refit()
     assert 0.08 <= fit.fit.t_ssp <= 1.5 and 0.01 <= fit.fit.z_cl <= 0.3
     assert np.isfinite(fit.predicted_touchdown(0.004))
+
+
+def test_marquardt_step_solves_the_damped_normal_equations_as_numpy_does():
+    from services.reference.step_timing import _solve_marquardt
+
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        J = rng.normal(size=(3, 50)) * rng.uniform(0.01, 10.0, size=(3, 1))
+        JtJ, g, lam = J @ J.T, rng.normal(size=3), 10.0 ** rng.uniform(-9, 2)
+        H = JtJ + lam * np.diag(np.diag(JtJ) + 1e-12)
+        step = _solve_marquardt(JtJ.tolist(), g.tolist(), lam)
+        np.testing.assert_allclose(step, np.linalg.solve(H, -g), rtol=1e-9, atol=1e-12)
+    assert _solve_marquardt([[0.0] * 3] * 3, [1.0, 2.0, 3.0], 0.0) is None  # singular

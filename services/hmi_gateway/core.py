@@ -95,7 +95,7 @@ class GatewayCore:
 
     def zero_reply(self) -> bytes:
         """The final datagram before exit: zero force, shutdown flag."""
-        self.filter.out[:] = 0.0
+        self.filter.out[:] = (0.0, 0.0)
         out = SafetyOutput(
             force=np.zeros(2),
             limits=np.asarray(self.cfg.haptic.max_force, dtype=float),

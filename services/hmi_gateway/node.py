@@ -12,7 +12,7 @@ import math
 import socket
 import time
 
-from common.messages import Event, HapticCommand, RobotState
+from common.messages import Event, HapticCommand, HumanState, RobotState
 from common.node import LockstepTimeout, Node
 from services.hmi_gateway.config import HmiGatewayConfig
 from services.hmi_gateway.core import GatewayCore
@@ -162,7 +162,7 @@ class HmiGatewayNode(Node):
             return
         human = v.human
         tick = v.tick
-        self.human_pub.put(human.replace(seq=self.human_pub.next_seq()))
+        self.human_pub.put(_with_seq(human, self.human_pub.next_seq()))
         self.peer = addr
         self._last_valid = wall
         if not self.link_ok:
@@ -218,7 +218,7 @@ class HmiGatewayNode(Node):
                 break
             v = core.on_datagram(bytes(self._buf[:n]), addr, time.monotonic())
             if v.human is not None:
-                self.human_pub.put(v.human.replace(seq=self.human_pub.next_seq()))
+                self.human_pub.put(_with_seq(v.human, self.human_pub.next_seq()))
                 sock_send(self.sock, core.reply(self._now(v.tick), v.human), addr)
             if core.last_output is not None and not core.last_output.force.any():
                 break
@@ -229,6 +229,12 @@ class HmiGatewayNode(Node):
 
     def on_stop(self) -> None:
         self.sock.close()
+
+
+def _with_seq(human: HumanState, seq: int) -> HumanState:
+    """The HumanState as published, with the publisher's seq. The validator numbers its
+    HumanStates the same way (one per accepted packet), so this is almost never a copy."""
+    return human if human.seq == seq else human.replace(seq=seq)
 
 
 def sock_send(sock: socket.socket, data: bytes, addr: tuple) -> None:

@@ -40,14 +40,15 @@ class HapticSafetyFilter:
         self.slew_rate = float(limits.slew_rate)
         self.stale_s = float(limits.stale_s)
         self.ramp_s = float(limits.ramp_s)
-        self.out = np.zeros(2)
+        self._max_x, self._max_y = (float(v) for v in self.max_force)
+        self._max_limits = self.max_force.copy()  # the usual limits output, shared
+        self._max_limits.flags.writeable = False
+        self.out = [0.0, 0.0]  # the force sent last [N] (floats: per-tick scalar work)
         self._last_now: float | None = None
-        self._target = np.zeros(2)
-        self._lim = self.max_force.copy()
         self.nonfinite = 0  # commands refused for non-finite values
 
     def reset(self) -> None:
-        self.out[:] = 0.0
+        self.out[:] = (0.0, 0.0)
         self._last_now = None
 
     def step(
@@ -76,41 +77,45 @@ class HapticSafetyFilter:
             or not now - robot_time <= self.stale_s
         ):
             flags |= HapticFlags.STALE
-        lim = self._lim
-        lim[:] = self.max_force
+        lim_x, lim_y = self._max_x, self._max_y
         if command_limits is not None:
-            for i in (0, 1):
-                c = float(command_limits[i])
-                if math.isfinite(c) and 0.0 < c < lim[i]:
-                    lim[i] = c
-        target = self._target
+            c = float(command_limits[0])
+            if math.isfinite(c) and 0.0 < c < lim_x:
+                lim_x = c
+            c = float(command_limits[1])
+            if math.isfinite(c) and 0.0 < c < lim_y:
+                lim_y = c
+        target_x = target_y = 0.0
         if not flags and command is not None:
             fx, fy = float(command[0]), float(command[1])
             if math.isfinite(fx) and math.isfinite(fy):
-                target[0] = min(max(fx, -lim[0]), lim[0])
-                target[1] = min(max(fy, -lim[1]), lim[1])
+                target_x = min(max(fx, -lim_x), lim_x)
+                target_y = min(max(fy, -lim_y), lim_y)
             else:
                 self.nonfinite += 1
                 flags |= HapticFlags.STALE
         if flags:
-            target[:] = 0.0
+            target_x = target_y = 0.0
         dt = 0.0 if self._last_now is None else max(0.0, now - self._last_now)
         if not math.isfinite(dt):
             dt = 0.0
         self._last_now = now if math.isfinite(now) else self._last_now
         step_max = self.slew_rate * dt
         out = self.out
-        for i in (0, 1):
-            delta = min(max(target[i] - out[i], -step_max), step_max)
-            v = out[i] + delta
-            # the hard limits are the configured ones (constant, so this never breaks the
-            # slew limit: the output was already inside them)
-            out[i] = min(max(v, -self.max_force[i]), self.max_force[i])
-            if abs(out[i]) < 1e-12:
-                out[i] = 0.0
-        return SafetyOutput(
-            force=out.copy(),
-            limits=lim.copy(),
-            flags=flags,
-            doubt=bool(flags),
-        )
+        out[0] = _slew(out[0], target_x, step_max, self._max_x)
+        out[1] = _slew(out[1], target_y, step_max, self._max_y)
+        if lim_x == self._max_x and lim_y == self._max_y:
+            limits = self._max_limits
+        else:
+            limits = np.array((lim_x, lim_y))
+        return SafetyOutput(force=np.array(out), limits=limits, flags=flags, doubt=bool(flags))
+
+
+def _slew(out: float, target: float, step_max: float, hard_limit: float) -> float:
+    """One axis: toward the target by at most step_max, within the hard limit."""
+    delta = min(max(target - out, -step_max), step_max)
+    v = out + delta
+    # the hard limits are the configured ones (constant, so this never breaks the
+    # slew limit: the output was already inside them)
+    v = min(max(v, -hard_limit), hard_limit)
+    return 0.0 if abs(v) < 1e-12 else v

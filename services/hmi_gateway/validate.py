@@ -8,6 +8,9 @@ kept besides the sequence is the contact hysteresis of each foot (no filtering, 
 
 from __future__ import annotations
 
+import itertools
+import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +34,17 @@ REJECT_REASONS = (
 )
 
 _U32 = 1 << 32
+_LARGEST = sys.float_info.max
+
+
+def _read_only(pair: tuple[bool, bool]) -> np.ndarray:
+    arr = np.array(pair)
+    arr.flags.writeable = False
+    return arr
+
+
+# The four (left, right) contact pairs as arrays, one of them shared by every HumanState.
+_CONTACT = {pair: _read_only(pair) for pair in itertools.product((False, True), repeat=2)}
 
 
 @dataclass(slots=True)
@@ -75,6 +89,9 @@ class InboundValidator:
         self._arms_max = r.arms
         self._dsp_max = r.dsp_trigger
         self._time_max = r.time_max
+        self._fast_limits = self._packet_limits(cfg)
+        self._fast_time_max = min(r.time_max, _LARGEST)
+        self._abs = np.empty(self._fast_limits.size)
         self._allow_hosts: set[str] = set()
         self._allow_pairs: set[tuple[str, int]] = set()
         for item in cfg.udp.allow:
@@ -87,6 +104,38 @@ class InboundValidator:
         self.contact = [True, True]  # hysteresis state, LEFT, RIGHT
         self._out_seq = 0
         self._buf = np.empty(27)
+
+    def _packet_limits(self, cfg: HmiGatewayConfig) -> np.ndarray:
+        """The bound on |value| of every float of a packet, in the packet's own order.
+
+        Every value check of ``_check_values`` is |x| > limit on some of these floats
+        (a non-finite value fails every <=), so ``all(|values| <= limits)``, with the
+        time in [0, time_max] and both feet above foot_z_min, is exactly "every check
+        passes": a good packet needs one comparison, any other is checked one by one,
+        which names the reason. A negative range would make that inexact: then no packet
+        takes the fast path.
+        """
+        r = cfg.ranges
+        if self.codec.name == "tele-v1":
+            limits = self._limits  # the TELE_STATE_FIELDS order
+        else:  # tello-hmi: t, (x, dx, px), (y, dy, py), R, rpy, feet, foot vel, arms, trigger
+            (cx, cy), (vx, vy), (px, py) = r.com_pos, r.com_vel, r.cop
+            limits = np.concatenate(
+                [
+                    [r.time_max, cx, vx, px, cy, vy, py],
+                    np.full(9, r.rotation),
+                    np.asarray(r.torso_rpy),
+                    np.tile(r.foot_pos, 2),  # right, left: the same range per axis
+                    np.tile(r.foot_vel, 2),
+                    np.full(8, r.arms),
+                    [r.dsp_trigger],
+                ]
+            )
+        limits = np.minimum(limits, _LARGEST)  # an infinite range: inf must still fail
+        ranges = np.concatenate([self._limits, [r.rotation, r.arms, r.dsp_trigger]])
+        if not (ranges >= 0.0).all():
+            limits = np.full(limits.size, -1.0)
+        return limits
 
     def source_allowed(self, addr: tuple) -> bool:
         host, port = addr[0], addr[1]
@@ -123,7 +172,14 @@ class InboundValidator:
 
     def _check_values(self, s: HmiSample) -> str | None:
         assert s.values is not None
-        if not np.isfinite(s.values).all() or not np.isfinite(s.time):
+        if (
+            (np.abs(s.values, out=self._abs) <= self._fast_limits).all()
+            and 0.0 <= s.time <= self._fast_time_max
+            and s.foot_pos[0, 2] >= self._foot_z_min
+            and s.foot_pos[1, 2] >= self._foot_z_min
+        ):
+            return None  # the common case: every check below passes (_packet_limits)
+        if not np.isfinite(s.values).all() or not math.isfinite(s.time):
             return "nonfinite"
         if not 0.0 <= s.time <= self._time_max:
             return "range"
@@ -173,7 +229,7 @@ class InboundValidator:
             foot_pos=s.foot_pos,
             foot_vel=s.foot_vel,
             wrench=s.wrench,
-            contact=np.array(self._contact(s)),
+            contact=_CONTACT[self._contact(s)],
             source_seq=int(s.seq) if s.seq is not None else tick,
             crio_time=float(s.time),
         )

@@ -107,7 +107,7 @@ class PilotCore:
         self.t_start = 0.0  # scenario time 0 (when the target is placed)
         self.robot_x0: float | None = None
         self.done = False
-        self._force = np.zeros(2)
+        self._force = (0.0, 0.0)  # the last finite haptic force [N]
 
     def step(
         self,
@@ -117,8 +117,10 @@ class PilotCore:
         robot_v: float | None = None,
     ) -> PilotOutput:
         t = tick * self.dt
-        if haptic_force is not None and np.isfinite(haptic_force).all():
-            self._force[:] = haptic_force
+        if haptic_force is not None:
+            fx, fy = float(haptic_force[0]), float(haptic_force[1])
+            if math.isfinite(fx) and math.isfinite(fy):
+                self._force = (fx, fy)
         events: list[SegmentEvent] = []
         # The target is placed where the robot stands when the pilot first sees it (or at
         # 0 after start_wait_s without a robot).

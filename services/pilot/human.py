@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,12 +97,23 @@ class HumanModel:
         self.rng = rng
         self.omega = lip.lip_omega(params.g, params.lip_height)
         self._lateral_gain = lateral_lqr_gain(self.omega, gait.t_ssp, gait.t_dsp)
+        self._f = self._lateral_gain.tolist()
+        # constants of the tick: omega^2, the force that moves the LIP pivot by 1 m
+        # (m omega^2), the P2 orbit of each stance side (Eq. 5, the nominal gait)
+        self._w2 = self.omega**2
+        self._m_w2 = params.mass * self._w2
+        self._p2 = tuple(
+            lip.p2_orbit(self.omega, gait.t_ssp, gait.t_dsp, params.foot_width, side)
+            for side in (LEFT, RIGHT)
+        )
+        self._dt = math.nan  # the dt the lag factors below were computed for
         self.t = 0.0
         w = params.foot_width
-        self.foot = np.array([[0.0, w / 2, 0.0], [0.0, -w / 2, 0.0]])  # rows LEFT, RIGHT
-        self.foot_vel = np.zeros((2, 3))
-        self._swing_from = np.zeros(3)
-        self._swing_to = np.zeros(3)
+        # rows LEFT, RIGHT of (x, y, z): plain floats, the tick does scalar work on them
+        self.foot = [[0.0, w / 2, 0.0], [0.0, -w / 2, 0.0]]
+        self.foot_vel = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        self._swing_from = [0.0, 0.0, 0.0]
+        self._swing_to = [0.0, 0.0, 0.0]
         # sagittal
         self.x_lag = 0.0
         self.x_body = 0.0
@@ -147,27 +159,35 @@ class HumanModel:
             float(r.normal(0.0, self.p.placement_noise)),
         )
 
+    def _lags(self, dt: float) -> None:
+        """The per-tick factors of the drift and of the two lags (once per dt)."""
+        p = self.p
+        self._dt = dt
+        self._drift_a = math.exp(-dt / p.lean_drift_tau)
+        self._drift_b = math.sqrt(1 - self._drift_a * self._drift_a) * p.lean_drift
+        self._lean_k = 1.0 - math.exp(-dt / max(self.lean_tau_s, 1e-6))
+        self._body_k = 1.0 - math.exp(-dt / p.body_tau_s)
+
     # -- one tick -------------------------------------------------------------------
-    def step(self, dt: float, lean: float, force: np.ndarray) -> None:
+    def step(self, dt: float, lean: float, force: Sequence[float]) -> None:
         p = self.p
         self.t += dt
+        if dt != self._dt:
+            self._lags(dt)
         fx = float(force[0]) if math.isfinite(force[0]) else 0.0
         fy = float(force[1]) if math.isfinite(force[1]) else 0.0
         self._fy = fy
         # sagittal: lag + drift + compliance to the haptic force
-        a = math.exp(-dt / p.lean_drift_tau)
-        self._drift = a * self._drift + math.sqrt(1 - a * a) * p.lean_drift * self.rng.normal()
+        self._drift = self._drift_a * self._drift + self._drift_b * self.rng.standard_normal()
         target = min(max(lean + (self._drift if self.stepping else 0.0), -p.max_lean), p.max_lean)
         # the intention: rate-limited, then the pilot's first-order lag
         step = p.max_lean_rate * dt
         self._intent += min(max(target - self._intent, -step), step)
-        self.x_lag += (self._intent - self.x_lag) * (
-            1.0 - math.exp(-dt / max(self.lean_tau_s, 1e-6))
-        )
+        self.x_lag += (self._intent - self.x_lag) * self._lean_k
         # the body's own (second, short) lag keeps the CoM acceleration physical, for
         # the lean and for the give to the sagittal haptic force alike
         body_target = self.x_lag + fx / p.sagittal_stiffness
-        self.x_body += (body_target - self.x_body) * (1.0 - math.exp(-dt / p.body_tau_s))
+        self.x_body += (body_target - self.x_body) * self._body_k
         x_new = self.x_body
         xd_new = (x_new - self.x) / dt
         self.xdd = (xd_new - self.xd) / dt
@@ -181,18 +201,23 @@ class HumanModel:
     def _stand(self, dt: float, fy: float) -> None:
         # Quiet standing: the CoM sways slightly around the middle (postural control as a
         # stiff spring with damping), both feet stay down under the CoM.
-        mid = 0.5 * (self.foot[LEFT, 1] + self.foot[RIGHT, 1])
+        left, right = self.foot
+        mid = 0.5 * (left[1] + right[1])
         ydd = -25.0 * (self.y - mid) - 10.0 * self.yd + fy / self.p.mass
-        ydd += 0.05 * self.rng.normal()  # postural sway
+        ydd += 0.05 * self.rng.standard_normal()  # postural sway
         self.yd += ydd * dt
         self.y += self.yd * dt
-        self.foot_vel[:] = 0.0
-        self.foot[:, 0] = self.x
+        self._feet_still()
+        left[0] = right[0] = self.x
+
+    def _feet_still(self, side: int | None = None) -> None:
+        for s in (LEFT, RIGHT) if side is None else (side,):
+            self.foot_vel[s][:] = (0.0, 0.0, 0.0)
 
     def _gait(self, dt: float, fy: float) -> None:
         self.phase_t += dt
         plan = self.plan
-        w2 = self.omega**2
+        w2 = self._w2
         m = self.p.mass
         if self.phase == DSP:
             # In DSP the pilot counters the haptic force with its CoP between the feet
@@ -201,13 +226,13 @@ class HumanModel:
             ydd = self._dsp_lateral() + w2 * (self.y - self._dsp_cop(fy)) + fy / m
             self.yd += ydd * dt
             self.y += self.yd * dt
-            self.foot_vel[:] = 0.0
+            self._feet_still()
             if self.phase_t >= plan.t_dsp and not self.stop_requested:
                 self._start_ssp()
         else:
             st = self.stance
             self._ankle = self._ankle_shift(fy)
-            p_y = self.foot[st, 1] + self._ankle
+            p_y = self.foot[st][1] + self._ankle
             ydd = w2 * (self.y - p_y) + fy / m  # Eq. 1 with the haptic force
             self.yd += ydd * dt
             self.y += self.yd * dt
@@ -225,13 +250,11 @@ class HumanModel:
         the felt force, so a steady push is still met by leaning into it.
         """
         st = self.stance
-        shift = fy / (self.p.mass * self.omega**2)
-        y_star, yd_star = lip.p2_orbit(
-            self.omega, self.gait.t_ssp, self.gait.t_dsp, self.p.foot_width, st
-        )
+        shift = fy / self._m_w2
+        y_star, yd_star = self._p2[st]
         # the symmetric P2 orbit starts its SSP at (y*, -yd*)
         y_o, yd_o = lip.ssp_flow(y_star, -yd_star, self.omega, min(self.phase_t, self.gait.t_ssp))
-        xi = (self.y - self.foot[st, 1] + shift) + self.yd / self.omega
+        xi = (self.y - self.foot[st][1] + shift) + self.yd / self.omega
         xi_o = y_o + yd_o / self.omega
         r = self.p.ankle_range
         return min(max(self.p.ankle_gain * (xi - xi_o), -r), r)
@@ -239,13 +262,14 @@ class HumanModel:
     def _check_balance(self) -> None:
         """Last resort: a pilot whose CoM leaves its feet by more than 12 cm (or whose feet
         go 25 cm off centre) grabs the handrails and stands up again, centred."""
-        lo, hi = self.foot[:, 1].min(), self.foot[:, 1].max()
+        ly, ry = self.foot[LEFT][1], self.foot[RIGHT][1]
+        lo, hi = min(ly, ry), max(ly, ry)
         if self.y < lo - 0.12 or self.y > hi + 0.12 or lo < -0.25 or hi > 0.25:
             self.recoveries += 1
             w = self.p.foot_width
-            self.foot[LEFT] = [self.x, w / 2, 0.0]
-            self.foot[RIGHT] = [self.x, -w / 2, 0.0]
-            self.foot_vel[:] = 0.0
+            self.foot[LEFT][:] = (self.x, w / 2, 0.0)
+            self.foot[RIGHT][:] = (self.x, -w / 2, 0.0)
+            self._feet_still()
             self.y = self.yd = 0.0
             self.phase = DSP
             self.phase_t = 0.0
@@ -255,8 +279,8 @@ class HumanModel:
 
     def _dsp_cop(self, fy: float) -> float:
         """CoP y in DSP: where it cancels the haptic force, kept between the feet."""
-        ly, ry = self.foot[LEFT, 1], self.foot[RIGHT, 1]
-        p = self.y + fy / (self.p.mass * self.omega**2)
+        ly, ry = self.foot[LEFT][1], self.foot[RIGHT][1]
+        p = self.y + fy / self._m_w2
         return min(max(p, min(ly, ry)), max(ly, ry))
 
     def _dsp_lateral(self) -> float:
@@ -274,12 +298,10 @@ class HumanModel:
         remaining = plan.t_dsp - self.phase_t
         if remaining > _SHIFT_S:
             # hold the CoM between the feet, leaning into a steady haptic push
-            mid = 0.5 * (self.foot[LEFT, 1] + self.foot[RIGHT, 1])
-            mid -= self._fy / (self.p.mass * self.omega**2)
+            mid = 0.5 * (self.foot[LEFT][1] + self.foot[RIGHT][1])
+            mid -= self._fy / self._m_w2
             return -25.0 * (self.y - mid) - 10.0 * self.yd
-        _y, yd_pre = lip.p2_orbit(
-            self.omega, self.gait.t_ssp, self.gait.t_dsp, self.p.foot_width, nxt
-        )
+        _y, yd_pre = self._p2[nxt]
         yd_want = -yd_pre * (1.0 - max(remaining, 0.0) / _SHIFT_S)  # SSP starts at -yd*
         return (yd_want - self.yd) / 0.05
 
@@ -296,9 +318,9 @@ class HumanModel:
 
     def _touchdown(self) -> None:
         sw = 1 - self.stance
-        self.foot[sw] = self._swing_to
-        self.foot[sw, 2] = 0.0
-        self.foot_vel[sw] = 0.0
+        self.foot[sw][:] = self._swing_to
+        self.foot[sw][2] = 0.0
+        self._feet_still(sw)
         self.phase = DSP
         self.phase_t = 0.0
         self.step_count += 1
@@ -308,86 +330,95 @@ class HumanModel:
     def _swing(self, dt: float) -> None:
         plan = self.plan
         st, sw = self.stance, 1 - self.stance
+        stance_y = self.foot[st][1]
         s = min(self.phase_t / plan.t_ssp, 1.0)
         if s < 0.8:  # the foothold is chosen during the swing, then committed
             remaining = max(plan.t_ssp - self.phase_t, 0.0)
             # The pilot feels the haptic force: under a force F the SSP is a LIP about a
             # pivot shifted by F / (m omega^2), so it predicts and plans about that pivot
             # (and, pushed steadily, ends up leaning into the push with its feet home).
-            shift = self._fy / (self.p.mass * self.omega**2)
-            y_rel = self.y - self.foot[st, 1] + shift
+            shift = self._fy / self._m_w2
+            y_rel = self.y - stance_y + shift
             y_pre, yd_pre = lip.ssp_flow(y_rel, self.yd, self.omega, remaining)
-            y_star, yd_star = lip.p2_orbit(
-                self.omega, self.gait.t_ssp, self.gait.t_dsp, self.p.foot_width, st
-            )
+            y_star, yd_star = self._p2[st]
             home_st = self.p.foot_width / 2 if st == LEFT else -self.p.foot_width / 2
-            f = self._lateral_gain
+            f = self._f
             delta = -self.p.lateral_gain * (
-                f[0] * (y_pre - y_star)
-                + f[1] * (yd_pre - yd_star)
-                + f[2] * (self.foot[st, 1] - home_st)
+                f[0] * (y_pre - y_star) + f[1] * (yd_pre - yd_star) + f[2] * (stance_y - home_st)
             )
             delta = min(max(delta, -0.12), 0.12)
             u_nominal = -self.p.foot_width if st == LEFT else self.p.foot_width
-            y_land = self.foot[st, 1] + u_nominal + delta + plan.noise_y
-            gap = (self.foot[st, 1] - y_land) if st == LEFT else (y_land - self.foot[st, 1])
+            y_land = stance_y + u_nominal + delta + plan.noise_y
+            gap = (stance_y - y_land) if st == LEFT else (y_land - stance_y)
             if gap < 0.07:  # never cross or touch the other foot
-                y_land = self.foot[st, 1] + (-0.07 if st == LEFT else 0.07)
+                y_land = stance_y + (-0.07 if st == LEFT else 0.07)
             self._swing_to[1] = y_land
             x_land = self.x + self.xd * remaining
             self._swing_to[0] = x_land + plan.noise_x
         # Eq. 16 in x, y and Eq. 17 in z, with their time derivatives
         c1, s1 = math.cos(math.pi * s), math.sin(math.pi * s)
         frm, to = self._swing_from, self._swing_to
+        foot, vel = self.foot[sw], self.foot_vel[sw]
         for i in (0, 1):
-            self.foot[sw, i] = 0.5 * ((1 + c1) * frm[i] + (1 - c1) * to[i])  # Eq. 16
-            self.foot_vel[sw, i] = 0.5 * (to[i] - frm[i]) * math.pi * s1 / plan.t_ssp
-        self.foot[sw, 2] = lip.swing_z(self.phase_t, plan.t_ssp, plan.z_cl)  # Eq. 17
-        self.foot_vel[sw, 2] = (
-            0.5 * plan.z_cl * 2 * math.pi / plan.t_ssp * math.sin(2 * math.pi * s)
-        )
-        self.foot_vel[st] = 0.0
+            foot[i] = 0.5 * ((1 + c1) * frm[i] + (1 - c1) * to[i])  # Eq. 16
+            vel[i] = 0.5 * (to[i] - frm[i]) * math.pi * s1 / plan.t_ssp
+        foot[2] = lip.swing_z(self.phase_t, plan.t_ssp, plan.z_cl)  # Eq. 17
+        vel[2] = 0.5 * plan.z_cl * 2 * math.pi / plan.t_ssp * math.sin(2 * math.pi * s)
+        self._feet_still(st)
 
     # -- what the HMI measures ----------------------------------------------------------
     def cop(self) -> tuple[float, float]:
-        px = self.x - self.xdd / self.omega**2
-        lo = min(self.foot[LEFT, 0], self.foot[RIGHT, 0]) - 0.05
-        hi = max(self.foot[LEFT, 0], self.foot[RIGHT, 0]) + 0.10
+        px = self.x - self.xdd / self._w2
+        left, right = self.foot
+        lo = min(left[0], right[0]) - 0.05
+        hi = max(left[0], right[0]) + 0.10
         if self.stepping and self.phase == SSP:
-            py = self.foot[self.stance, 1] + self._ankle
-            lo = self.foot[self.stance, 0] - 0.05
-            hi = self.foot[self.stance, 0] + 0.10
+            stance = self.foot[self.stance]
+            py = stance[1] + self._ankle
+            lo = stance[0] - 0.05
+            hi = stance[0] + 0.10
         else:
             py = self._dsp_cop(self._fy)
         return min(max(px, lo), hi), py
 
-    def sample(self, t: float, seq: int, force: np.ndarray) -> HmiSample:
-        r = self.rng
+    def sample(self, t: float, seq: int, force: Sequence[float]) -> HmiSample:
         p = self.p
-        foot = self.foot.copy()
-        for side in (LEFT, RIGHT):
-            if foot[side, 2] > 0.0:
-                foot[side, 2] = max(0.0, foot[side, 2] + r.normal(0.0, p.z_noise))
+        # sensor noise: foot z (left, right), then the CoM (x, y), in this order
+        z_l, z_r, n_x, n_y = self.rng.standard_normal(4).tolist()
+        feet_z = []
+        for z, n in ((self.foot[LEFT][2], z_l), (self.foot[RIGHT][2], z_r)):
+            if z > 0.0:
+                feet_z.append(max(0.0, z + p.z_noise * n))
             else:
-                foot[side, 2] = min(abs(r.normal(0.0, p.stance_z_noise)), 0.002)
+                feet_z.append(min(abs(p.stance_z_noise * n), 0.002))
         px, py = self.cop()
         fx = float(force[0]) if math.isfinite(force[0]) else 0.0
         fy = float(force[1]) if math.isfinite(force[1]) else 0.0
-        ydd = self.omega**2 * (self.y - py) + fy / p.mass if self.stepping else fy / p.mass
+        ydd = self._w2 * (self.y - py) + fy / p.mass if self.stepping else fy / p.mass
+        (lx, ly, _), (rx, ry, _) = self.foot
+        # every vector of the sample as a view of one array
+        v = np.array(
+            (
+                *(self.x + p.com_noise * n_x, self.y + p.com_noise * n_y),  # com_pos
+                *(self.xd, self.yd),  # com_vel
+                *(px, py),  # cop
+                *(0.3 * self.yd * 0.1, 0.05 * self.x, 0.0),  # torso_rpy
+                *(lx, ly, feet_z[LEFT], rx, ry, feet_z[RIGHT]),  # foot_pos
+                *self.foot_vel[LEFT],
+                *self.foot_vel[RIGHT],  # foot_vel
+                # force plate: the ground reaction = m a - (haptic force), fz = weight
+                *(p.mass * self.xdd - fx, p.mass * ydd - fy, p.mass * p.g, 0.0, 0.0, 0.0),
+            )
+        )
         return HmiSample(
             time=t,
             seq=seq,
-            com_pos=np.array(
-                [self.x + r.normal(0.0, p.com_noise), self.y + r.normal(0.0, p.com_noise)]
-            ),
-            com_vel=np.array([self.xd, self.yd]),
-            cop=np.array([px, py]),
-            torso_rpy=np.array([0.3 * self.yd * 0.1, 0.05 * self.x, 0.0]),
-            foot_pos=foot,
-            foot_vel=self.foot_vel.copy(),
-            # force plate: the ground reaction = m a - (haptic force), fz = weight
-            wrench=np.array(
-                [p.mass * self.xdd - fx, p.mass * ydd - fy, p.mass * p.g, 0.0, 0.0, 0.0]
-            ),
+            com_pos=v[0:2],
+            com_vel=v[2:4],
+            cop=v[4:6],
+            torso_rpy=v[6:9],
+            foot_pos=v[9:15].reshape(2, 3),
+            foot_vel=v[15:21].reshape(2, 3),
+            wrench=v[21:27],
             contact=None,  # the gateway derives contact from foot z, as for tello-hmi
         )

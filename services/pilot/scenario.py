@@ -8,6 +8,7 @@ is pure: target position and speed at a time, and the segment changes as events.
 
 from __future__ import annotations
 
+import bisect
 import math
 import tomllib
 from dataclasses import MISSING, dataclass, field, fields
@@ -172,16 +173,15 @@ class TargetTrajectory:
             self.starts.append((t, x))
             x += seg.speed * seg.length_s
             t += seg.length_s
+        self._t0s = [t0 for t0, _ in self.starts]
         self.end_t = min(t, scenario.duration_s)
         self.end_x = x
         self._index = -1
         self._done = False
 
     def segment_at(self, t: float) -> int:
-        for i in range(len(self.starts) - 1, -1, -1):
-            if t >= self.starts[i][0]:
-                return i
-        return 0
+        """The last segment started by time t (the first, before it starts)."""
+        return max(bisect.bisect_right(self._t0s, t) - 1, 0)
 
     def at(self, t: float) -> tuple[float, float]:
         """Target (x, speed) at scenario time t (held at the end)."""

@@ -35,7 +35,7 @@ from .scaling import Scaling
 from .step_timing import StepTimeFit
 
 
-@dataclass
+@dataclass(slots=True)
 class ReferenceOutput:
     reference: Reference
     haptic: HapticCommand
@@ -199,11 +199,28 @@ class ReferenceCore:
         self.detector = HumanPhaseDetector(self.swing_on_z, self.contact_z, pc.ground_z)
         self.hwr = HumanWalkingReference(self.omega_h, self.nominal_ssp, self.nominal_dsp)
         self.frontal = FrontalModel()
+        self._constants()
         self.n_out = 0  # messages produced (the seq of both outputs; survives reset())
         self.nonfinite = 0  # ticks whose result was not finite (held the last Reference)
         self.last_valid: Reference | None = None
         self.holding = False
         self.reset()
+
+    def _constants(self) -> None:
+        """What the tick needs of the config, looked up (and multiplied out) once."""
+        cfg, hu, rm, bl = self.cfg, self.cfg.human, self.cfg.robot_model, self.cfg.bilateral
+        sc = self.scaling
+        self.stale_timeout = cfg.standstill.stale_timeout_s
+        self.default_origin = (cfg.scaling.origin_x, cfg.scaling.origin_y)
+        self.lip_force_h = hu.mass * self.omega_h**2  # m_H w_H^2: F = this (y - p) (Eq. 1)
+        self.lip_force_r = rm.mass * self.omega_r**2
+        # the CoP the nominal (scaled) force implies: p = c - F h_R / (m_R g)
+        self.k_cop = rm.lip_height / (rm.mass * cfg.g)
+        self.to_human = (sc.h_h * sc.omega_h) / (sc.h_r * sc.omega_r)  # robot -> pilot velocity
+        self.haptic_gain_x = bl.haptic_sign_x * bl.haptic_gain_sagittal
+        self.haptic_gain_y = bl.haptic_sign_y * bl.haptic_gain_frontal
+        self.haptic_limits = np.array([bl.haptic_limit_x, bl.haptic_limit_y])
+        self.haptic_limits.flags.writeable = False  # one array for every HapticCommand
 
     # -- life cycle -----------------------------------------------------------------------
     def reset(self) -> None:
@@ -222,6 +239,9 @@ class ReferenceCore:
         self.human_t = -math.inf
         self.robot: RobotState | None = None
         self.robot_t = -math.inf
+        # the latest messages' vectors as floats, read once per message
+        self._h_com = self._h_vel = self._h_feet = None
+        self._r_com = self._r_vel = self._r_feet = None
         self.origin: tuple[float, float] | None = (
             None if cfg.scaling.origin_from_robot else (cfg.scaling.origin_x, cfg.scaling.origin_y)
         )
@@ -237,7 +257,7 @@ class ReferenceCore:
         self.blend_dyd = 0.0
         self.swing_ticks = 0
         self.dsp_valid = False
-        self.foothold = np.zeros(2)
+        self.foothold = (0.0, 0.0)  # next touchdown (world x, y)
         self.foothold_set = False
         self.last_tick = -1
 
@@ -253,13 +273,19 @@ class ReferenceCore:
         fresh = human is not None
         if fresh:
             self.human, self.human_t = human, t
+            self._h_com = human.com_pos.tolist()
+            self._h_vel = human.com_vel.tolist()
+            self._h_feet = human.foot_pos.tolist()
         if robot is not None:
             self.robot, self.robot_t = robot, t
+            self._r_com = robot.com_pos.tolist()
+            self._r_vel = robot.com_vel.tolist()
+            self._r_feet = robot.foot_pos.tolist()
             if self.origin is None:
-                self.origin = (float(robot.com_pos[0]), float(robot.com_pos[1]))
+                self.origin = (self._r_com[0], self._r_com[1])
         h = self.human
-        stale_now = h is None or (t - self.human_t) > cfg.standstill.stale_timeout_s
-        robot_ok = self.robot is not None and (t - self.robot_t) <= cfg.standstill.stale_timeout_s
+        stale_now = h is None or (t - self.human_t) > self.stale_timeout
+        robot_ok = self.robot is not None and (t - self.robot_t) <= self.stale_timeout
         self._robot_ok = robot_ok
         if stale_now and not self.stale and h is not None:
             events.append(("pilot_stale", {"age_s": t - self.human_t}))
@@ -271,7 +297,8 @@ class ReferenceCore:
         # -- phase: the pilot's feet, or our own clock while autonomous ------------------
         upd = None
         if fresh:
-            upd = self.detector.update(float(h.foot_pos[0, 2]), float(h.foot_pos[1, 2]))
+            feet = self._h_feet
+            upd = self.detector.update(feet[0][2], feet[1][2])
         if want_autonomous and not self.autonomous:
             self._enter_autonomous()
         transition, stance = NONE, self.hwr.stance
@@ -301,7 +328,7 @@ class ReferenceCore:
                 measured = hwr.t + self.dt
                 a = cfg.step_timing.dsp_filter
                 self.t_dsp_est = (1.0 - a) * self.t_dsp_est + a * measured
-            z_swing = float(h.foot_pos[1 - stance, 2]) if h is not None else self.swing_on_z
+            z_swing = self._h_feet[1 - stance][2] if h is not None else self.swing_on_z
             self.fit.begin(z_swing, *self.eq17_prior)
             self.swing_ticks = 0
             if not self.autonomous:
@@ -311,7 +338,7 @@ class ReferenceCore:
         hwr.t_ssp, hwr.t_dsp = self.t_ssp_est, self.t_dsp_est
 
         # -- Algorithm 1 ---------------------------------------------------------------------
-        x_h = 0.0 if self.autonomous or h is None else float(h.com_pos[0])
+        x_h = 0.0 if self.autonomous or h is None else self._h_com[0]
         if self.ramp_left > 0.0:  # back from a standstill: the lean ramps in, no 2-step sprint
             x_h *= 1.0 - self.ramp_left / cfg.standstill.resume_ramp_s
             self.ramp_left = max(0.0, self.ramp_left - self.dt)
@@ -338,12 +365,11 @@ class ReferenceCore:
             events.append(("info", {"pilot_jump": True, "jumps": self.pilot_jumps}))
 
         # -- scaling, bilateral law, foothold -----------------------------------------------
-        out = self._outputs(tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition)
-        if self.autonomous and hwr.phase == Phase.DSP and self._at_rest():
-            out.reference = out.reference.replace(
-                flags=out.reference.flags | ReferenceFlags.STANDSTILL
-            )
-        out.events = events + out.events
+        at_rest = self.autonomous and hwr.phase == Phase.DSP and self._at_rest()
+        out = self._outputs(tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition, at_rest)
+        if out.events:
+            events += out.events
+        out.events = events
         self.last_tick = tick
         return out
 
@@ -353,7 +379,7 @@ class ReferenceCore:
         if self.autonomous or not fresh or h is None:
             return
         t_phase = 0.0 if transition == D2S else self.hwr.t + self.dt
-        self.fit.add(t_phase, float(h.foot_pos[1 - stance, 2]))
+        self.fit.add(t_phase, self._h_feet[1 - stance][2])
         self.swing_ticks += 1
         if self.fit.n >= st.min_samples and self.swing_ticks % st.refit_every == 0:
             fit = self.fit.refit()
@@ -436,11 +462,11 @@ class ReferenceCore:
         fm = self.frontal
         ssp = self.hwr.phase == Phase.SSP and not fm.settled
         if not fm.robot_frame:
-            f = self.cfg.human.mass * self.omega_h**2 * fm.y if ssp else 0.0
+            f = self.lip_force_h * fm.y if ssp else 0.0
             return fm.world_y, fm.yd, f
         sc = self.scaling
         oy = self.origin[1] if self.origin is not None else self.cfg.scaling.origin_y
-        f_r = self.cfg.robot_model.mass * self.omega_r**2 * fm.y if ssp else 0.0
+        f_r = self.lip_force_r * fm.y if ssp else 0.0
         return (fm.world_y - oy) / sc.length, fm.yd / sc.velocity, f_r / self.law.force_scale
 
     def _autonomous_phase(self) -> tuple[int, int]:
@@ -458,16 +484,11 @@ class ReferenceCore:
         if self.frontal.active:
             fm = self.frontal
             fm.tick(hwr.phase, transition, self.dt)
-            robot = self.robot if self._robot_ok else None
-            if transition == D2S and fm.robot_frame and robot is not None:
+            if transition == D2S and fm.robot_frame and self._robot_ok:
                 # re-start each SSP from the robot as measured: plans stay closed loop
-                fm.reset_state(
-                    float(robot.com_pos[1]),
-                    float(robot.com_vel[1]),
-                    float(robot.foot_pos[hwr.stance, 1]),
-                    hwr.phase,
-                )
-                fm.other_y = float(robot.foot_pos[1 - hwr.stance, 1])
+                feet = self._r_feet
+                fm.reset_state(self._r_com[1], self._r_vel[1], feet[hwr.stance][1], hwr.phase)
+                fm.other_y = feet[1 - hwr.stance][1]
             if hwr.phase == Phase.SSP:
                 fm.plan(hwr.stance, self.t_ssp_est - hwr.t, self.t_ssp_est, self.t_dsp_est)
             y_eq, yd_eq, f_eq = self._frontal_model_output()
@@ -475,11 +496,11 @@ class ReferenceCore:
             return y_eq, yd_eq, f_eq, self.width_h
         if h is None:
             return 0.0, 0.0, 0.0, self.cfg.human.foot_width
-        y_h, yd_h = float(h.com_pos[1]), float(h.com_vel[1])
+        y_h, yd_h = self._h_com[1], self._h_vel[1]
         if self.cfg.bilateral.frontal_force_source == "force_plate":
             f_h = float(h.wrench[1])
         else:  # LIP: m_H w_H^2 (y_H - CoP_y)
-            f_h = self.cfg.human.mass * self.omega_h**2 * (y_h - float(h.cop[1]))
+            f_h = self.lip_force_h * (y_h - float(h.cop[1]))
         ss = self.cfg.standstill
         prev = self.prev_y
         if prev is not None and self.blend_left <= 0.0 and abs(y_h - prev[0]) > ss.pilot_jump_m:
@@ -496,42 +517,39 @@ class ReferenceCore:
             yd_h += w * self.blend_dyd
             self.blend_left = max(0.0, self.blend_left - self.dt)
         self.prev_y = (y_h, yd_h)
-        width = abs(float(h.foot_pos[0, 1] - h.foot_pos[1, 1]))
+        feet = self._h_feet
+        width = abs(feet[0][1] - feet[1][1])
         return y_h, yd_h, f_h, width
 
-    def _outputs(self, tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition):
+    def _outputs(self, tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition, at_rest):
         cfg = self.cfg
         hwr, sc, law, bl = self.hwr, self.scaling, self.law, cfg.bilateral
-        ox, oy = (
-            self.origin if self.origin is not None else (cfg.scaling.origin_x, cfg.scaling.origin_y)
-        )
+        ox, oy = self.origin if self.origin is not None else self.default_origin
         # robot 2D LIP reference (world): scaled HWR sagittal, scaled pilot frontal
-        com_x = ox + sc.pos(hwr.world_x)
+        world_x, xd = hwr.world_x, hwr.xd
+        com_x = ox + sc.pos(world_x)
         com_y = oy + sc.pos(y_h)
-        vx = sc.vel(hwr.xd)
+        vx = sc.vel(xd)
         vy = sc.vel(yd_h)
         f_h_x = cfg.human.mass * hwr.xdd  # HWR horizontal force m_H xdd (Eq. 1)
-        # the CoP the nominal (scaled) force implies: p = c - F h_R / (m_R g)
-        k_cop = cfg.robot_model.lip_height / (cfg.robot_model.mass * cfg.g)
         # the pilot side of the law: the HWR / pilot as DESIGN 8 writes it ("pilot"), or
         # the robot reference built from them ("reference"); equal under dcm scaling
         if bl.compare_to == "reference":
             ndcm_hx = sc.robot_ndcm(com_x - ox, vx)
             ndcm_hy = sc.robot_ndcm(com_y - oy, vy)
-            to_human = (sc.h_h * sc.omega_h) / (sc.h_r * sc.omega_r)
-            xd_hx, xd_hy = vx * to_human, vy * to_human
+            xd_hx, xd_hy = vx * self.to_human, vy * self.to_human
         else:
-            ndcm_hx = sc.human_ndcm(hwr.world_x, hwr.xd)
+            ndcm_hx = sc.human_ndcm(world_x, xd)
             ndcm_hy = sc.human_ndcm(y_h, yd_h)
-            xd_hx, xd_hy = hwr.xd, yd_h
+            xd_hx, xd_hy = xd, yd_h
         flags = 0
-        robot = self.robot if robot_ok else None
-        if robot is None:
+        if not robot_ok:
             flags |= ReferenceFlags.ROBOT_STALE
             ndcm_rx = ndcm_ry = None
         else:
-            ndcm_rx = sc.robot_ndcm(float(robot.com_pos[0]) - ox, float(robot.com_vel[0]))
-            ndcm_ry = sc.robot_ndcm(float(robot.com_pos[1]) - oy, float(robot.com_vel[1]))
+            r_com, r_vel = self._r_com, self._r_vel
+            ndcm_rx = sc.robot_ndcm(r_com[0] - ox, r_vel[0])
+            ndcm_ry = sc.robot_ndcm(r_com[1] - oy, r_vel[1])
         fx_nom = law.force_scale * f_h_x
         fy_nom = law.force_scale * f_h_y
         fx = law.robot_force(f_h_x, ndcm_hx, ndcm_rx, bl.k_sagittal)
@@ -540,17 +558,9 @@ class ReferenceCore:
         # haptic force on the pilot: sagittal against the HWR, frontal against the pilot
         hx = hy = 0.0
         hflags = 0
-        if robot is not None and not self.autonomous:
-            hx = (
-                bl.haptic_sign_x
-                * bl.haptic_gain_sagittal
-                * law.haptic_force(float(robot.com_vel[0]), xd_hx)
-            )
-            hy = (
-                bl.haptic_sign_y
-                * bl.haptic_gain_frontal
-                * law.haptic_force(float(robot.com_vel[1]), xd_hy)
-            )
+        if robot_ok and not self.autonomous:
+            hx = self.haptic_gain_x * law.haptic_force(self._r_vel[0], xd_hx)
+            hy = self.haptic_gain_y * law.haptic_force(self._r_vel[1], xd_hy)
         if self.stale or self.human is None:
             hflags |= HapticFlags.STALE
         hx, bad_x = saturate(hx, bl.haptic_limit_x)
@@ -558,15 +568,30 @@ class ReferenceCore:
         if bad_x or bad_y:
             hflags |= HapticFlags.FAULT
 
-        foothold = self._foothold(robot, ox, oy, width_h, transition)
+        foot_x, foot_y = self._foothold(robot_ok, ox, oy, width_h, transition)
         if self.stale:
             flags |= ReferenceFlags.PILOT_STALE
+        if at_rest:
+            flags |= ReferenceFlags.STANDSTILL
         phase_len = self.t_ssp_est if hwr.phase == Phase.SSP else self.t_dsp_est
         s = min(max(hwr.t / phase_len, 0.0), 1.0) if phase_len > 0 else 1.0
-        values = (com_x, com_y, vx, vy, fx, fy, foothold[0], foothold[1], hwr.x, hwr.xd)
-        if not all(math.isfinite(v) for v in values):  # never let a NaN reach the robot
-            return self._hold_last(tick, t)
+        values = (com_x, com_y, vx, vy, fx, fy, foot_x, foot_y, hwr.x, xd)
+        if not all(map(math.isfinite, values)):  # never let a NaN reach the robot
+            return self._hold_last(tick, t, at_rest)
         self.n_out += 1
+        # every vector of the Reference from one array (read-only views of it)
+        v = np.array(
+            (
+                *(hwr.x, xd),  # hwr_state
+                *(hwr.x_star, hwr.xd_star),  # hwr_target
+                *(com_x, com_y, cfg.robot_model.lip_height),  # com_pos
+                *(vx, vy, 0.0),  # com_vel
+                *(com_x - self.k_cop * fx_nom, com_y - self.k_cop * fy_nom),  # cop
+                *(fx, fy),  # force_ff
+                *(foot_x, foot_y),  # foothold
+            )
+        )
+        v.flags.writeable = False
         ref = Reference(
             seq=self.n_out,
             tick=tick,
@@ -575,51 +600,45 @@ class ReferenceCore:
             stance=hwr.stance,
             s=s,
             step_index=hwr.step_index,
-            hwr_state=np.array([hwr.x, hwr.xd]),
-            hwr_target=np.array([hwr.x_star, hwr.xd_star]),
-            com_pos=np.array([com_x, com_y, cfg.robot_model.lip_height]),
-            com_vel=np.array([vx, vy, 0.0]),
-            cop=np.array([com_x - k_cop * fx_nom, com_y - k_cop * fy_nom]),
-            force_ff=np.array([fx, fy]),
-            torso_rpy=np.zeros(3),
-            foothold=foothold.copy(),
+            hwr_state=v[0:2],
+            hwr_target=v[2:4],
+            com_pos=v[4:7],
+            com_vel=v[7:10],
+            cop=v[10:12],
+            force_ff=v[12:14],
+            foothold=v[14:16],
             t_ssp=self.t_ssp_est,
             t_dsp=self.t_dsp_est,
             z_cl=self.z_cl_est,
             flags=flags,
         )
+        force = np.array((hx, hy))
+        force.flags.writeable = False
         haptic = HapticCommand(
-            seq=self.n_out,
-            tick=tick,
-            t=t,
-            force=np.array([hx, hy]),
-            limits=np.array([bl.haptic_limit_x, bl.haptic_limit_y]),
-            flags=hflags,
+            seq=self.n_out, tick=tick, t=t, force=force, limits=self.haptic_limits, flags=hflags
         )
         self.last_valid = ref
         self.holding = False
         return ReferenceOutput(ref, haptic)
 
-    def _hold_last(self, tick: int, t: float) -> ReferenceOutput:
+    def _hold_last(self, tick: int, t: float, at_rest: bool) -> ReferenceOutput:
         """A non-finite result (it should not happen): hold the last valid Reference,
         zero haptic force with the FAULT flag, and report it; nothing raises into a loop."""
         self.n_out += 1
         self.nonfinite += 1
         last = self.last_valid if self.last_valid is not None else Reference()
-        ref = last.replace(seq=self.n_out, tick=tick, t=t, flags=last.flags)
-        bl = self.cfg.bilateral
+        flags = last.flags & ~ReferenceFlags.STANDSTILL  # STANDSTILL is of this tick
+        if at_rest:
+            flags |= ReferenceFlags.STANDSTILL
+        ref = last.replace(seq=self.n_out, tick=tick, t=t, flags=flags)
         haptic = HapticCommand(
-            seq=self.n_out,
-            tick=tick,
-            t=t,
-            limits=np.array([bl.haptic_limit_x, bl.haptic_limit_y]),
-            flags=HapticFlags.FAULT,
+            seq=self.n_out, tick=tick, t=t, limits=self.haptic_limits, flags=HapticFlags.FAULT
         )
         events = [] if self.holding else [("fault", {"reason": "non-finite reference"})]
         self.holding = True  # one event per episode, not one per tick
         return ReferenceOutput(ref, haptic, events)
 
-    def _foothold(self, robot, ox, oy, width_h, transition) -> np.ndarray:
+    def _foothold(self, robot_ok, ox, oy, width_h, transition) -> tuple[float, float]:
         """Next swing-foot touchdown (world x, y); planned in SSP, held in DSP."""
         hwr, sc, fc = self.hwr, self.scaling, self.cfg.foothold
         if hwr.phase != Phase.SSP and self.foothold_set:
@@ -631,40 +650,40 @@ class ReferenceCore:
         else:
             width_r = sc.length * width_h
         scaled_next = sc.length * hwr.next_step_dcm()
-        if robot is not None:
-            foot = robot.foot_pos[stance]
-            x_rel = float(robot.com_pos[0] - foot[0])
-            y_rel = float(robot.com_pos[1] - foot[1])
+        if robot_ok:
+            com, vel = self._r_com, self._r_vel
+            foot_x, foot_y = self._r_feet[stance][:2]
             dx = sagittal_step(
-                x_rel,
-                float(robot.com_vel[0]),
+                com[0] - foot_x,
+                vel[0],
                 remaining,
                 self.omega_r,
                 self.t_dsp_est,
                 scaled_next,
                 self.max_step,
             )
-            dy = lateral_step(
-                y_rel,
-                float(robot.com_vel[1]),
-                remaining,
-                stance,
-                self.omega_r,
-                self.t_ssp_est,
-                self.t_dsp_est,
-                width_r,
-                fc.lateral_gain,
-                fc.min_width,
-                fc.max_width,
-            )
             if self.frontal.active and self.frontal.robot_frame:
-                dy = self.frontal.foot_y + self.frontal.step - float(foot[1])  # its plan
-            self.foothold[:] = (float(foot[0]) + dx, float(foot[1]) + dy)
+                dy = self.frontal.foot_y + self.frontal.step - foot_y  # its plan
+            else:
+                dy = lateral_step(
+                    com[1] - foot_y,
+                    vel[1],
+                    remaining,
+                    stance,
+                    self.omega_r,
+                    self.t_ssp_est,
+                    self.t_dsp_est,
+                    width_r,
+                    fc.lateral_gain,
+                    fc.min_width,
+                    fc.max_width,
+                )
+            self.foothold = (foot_x + dx, foot_y + dy)
         else:  # no robot state: the scaled HWR's own footstep, scaled pilot width
             side = -1.0 if stance == LEFT else 1.0
             y = oy + side * 0.5 * width_r
             if self.frontal.active and not self.frontal.robot_frame:
                 y = oy + sc.pos(self.frontal.foot_y + self.frontal.step)
-            self.foothold[:] = (ox + sc.pos(hwr.stance_world + hwr.step_length), y)
+            self.foothold = (ox + sc.pos(hwr.stance_world + hwr.step_length), y)
         self.foothold_set = hwr.phase == Phase.SSP or self.foothold_set
         return self.foothold

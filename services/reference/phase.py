@@ -18,7 +18,7 @@ S2D = 1  # touchdown: SSP -> DSP
 D2S = 2  # lift-off: DSP -> SSP
 
 
-@dataclass
+@dataclass(slots=True)
 class PhaseUpdate:
     phase: int
     stance: int  # stance foot in SSP; the newest stance foot in DSP
@@ -42,23 +42,20 @@ class HumanPhaseDetector:
         self.phase = Phase.DSP
         self.stance = LEFT
 
-    def _feet(self, z_left: float, z_right: float) -> None:
-        for side, z in ((LEFT, z_left), (RIGHT, z_right)):
-            h = z - self.ground_z
-            if self.in_swing[side]:
-                if h < self.contact_z:
-                    self.in_swing[side] = False
-            elif h > self.swing_on_z:
-                self.in_swing[side] = True
+    def _in_swing(self, was: bool, z: float) -> bool:
+        """One foot's state after this height (between the thresholds it keeps it)."""
+        h = z - self.ground_z
+        return not h < self.contact_z if was else h > self.swing_on_z
 
     def update(self, z_left: float, z_right: float) -> PhaseUpdate:
-        self._feet(z_left, z_right)
+        up = self.in_swing
+        up[LEFT] = self._in_swing(up[LEFT], z_left)
+        up[RIGHT] = self._in_swing(up[RIGHT], z_right)
         transition = NONE
         if self.phase == Phase.DSP:
-            up = [s for s in (LEFT, RIGHT) if self.in_swing[s]]
-            if len(up) == 1:  # both up from DSP (a jump) is not a step: wait
+            if up[LEFT] != up[RIGHT]:  # both up from DSP (a jump) is not a step: wait
                 self.phase = Phase.SSP
-                self.stance = 1 - up[0]
+                self.stance = RIGHT if up[LEFT] else LEFT  # the foot that stays down
                 transition = D2S
         else:
             swing = 1 - self.stance
