@@ -101,13 +101,14 @@ def run() -> list[Row]:
 
 
 def _raw_hop(env: dict, lowlatency: bool) -> Row:
-    """The transport alone: raw zenoh-python put/recv of 735 bytes, no Node, no codec."""
+    """The transport alone: raw put/recv of 630 bytes (a RobotState), no Node, no codec."""
     import zenoh
 
+    from bench.raw_echo import RAW_QOS
     from common.node import zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    router = open_router([endpoint])
+    router = open_router([endpoint], lowlatency=lowlatency)
     echo = subprocess.Popen(
         [sys.executable, "-m", "bench.raw_echo", endpoint, "1" if lowlatency else "0"],
         cwd=ROOT, env=env,
@@ -115,10 +116,8 @@ def _raw_hop(env: dict, lowlatency: bool) -> Row:
     session = zenoh.open(zenoh_config(ZenohConfig(connect=[endpoint], lowlatency=lowlatency)))
     try:
         sub = session.declare_subscriber("bench/raw/pong", zenoh.handlers.FifoChannel(64))
-        pub = session.declare_publisher(
-            "bench/raw/ping", express=True, priority=zenoh.Priority.REAL_TIME
-        )
-        payload = bytes(735)
+        pub = session.declare_publisher("bench/raw/ping", **RAW_QOS)
+        payload = bytes(630)
         end = time.monotonic() + 15  # until the echo answers
         while time.monotonic() < end:
             pub.put(payload)

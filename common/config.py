@@ -36,6 +36,12 @@ class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names key, source and allowed."""
 
 
+ZENOH_RUNTIME_ONE_THREAD = (
+    "(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
+    "acc: (handover: app), net: (handover: app))"
+)
+
+
 # ----------------------------------------------------------------------------------------
 # Shared tables
 # ----------------------------------------------------------------------------------------
@@ -48,8 +54,15 @@ class ZenohConfig:
     listen: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:0"])
     multicast_scouting: bool = False
     gossip: bool = True
+    # The lowlatency transport writes from the publishing thread: +10 % full-stack RTF here,
+    # but lockstep runs lost messages while the peer links came up, so it is off by default.
+    # Every peer and the router must agree on it (docs/architecture.md, "lowlatency").
     lowlatency: bool = False
     connect_timeout_s: float = 5.0
+    # Zenoh's tokio runtimes without lowlatency (RON, the ZENOH_RUNTIME syntax; "" = zenoh's
+    # defaults): one worker thread for every pool, as cross-thread wake-ups at 1 kHz cost
+    # more than the work. Ignored with lowlatency, which hung with it (zenoh 1.10.2).
+    runtime: str = ZENOH_RUNTIME_ONE_THREAD
 
 
 @dataclass
@@ -64,6 +77,11 @@ class TimingConfig:
     # Clock sources (sim, pilot) hold their first tick until a `start` control request,
     # so that every peer link exists before tick 0 (the launcher sends it).
     wait_for_start: bool = False
+    # CPUs this process runs on (empty: wherever the OS puts it). On 2 cores the launcher
+    # gives the robot side (sim, controller) one and the human side the other: wake-ups
+    # between processes on one CPU cost no inter-processor interrupt, and each side's
+    # ticks stay in its own core's cache (docs/architecture.md, "CPU placement").
+    cpus: list[int] = field(default_factory=list)
 
 
 @dataclass

@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import logging
 import math
+import os
 import signal
 import sys
 import threading
@@ -75,12 +77,35 @@ def zenoh_config(zc: ZenohConfig) -> zenoh.Config:
 
 
 def open_session(zc: ZenohConfig) -> zenoh.Session:
+    # The lowlatency transport with a one-thread runtime lost samples and hung a round
+    # trip (seen here, zenoh 1.10.2): lowlatency keeps zenoh's default pools.
+    use_runtime("" if zc.lowlatency else zc.runtime)
     return zenoh.open(zenoh_config(zc))
 
 
-def open_router(listen: Sequence[str] = ("tcp/127.0.0.1:7447",)) -> zenoh.Session:
-    """A Zenoh router in this process (zenoh-python opens a session in router mode)."""
-    return open_session(ZenohConfig(mode="router", connect=[], listen=list(listen)))
+def use_runtime(runtime: str) -> None:
+    """Configure zenoh's runtimes for this process, unless ZENOH_RUNTIME already does.
+
+    Zenoh reads ZENOH_RUNTIME once, when its first session opens; later values are ignored.
+    """
+    current = os.environ.get("ZENOH_RUNTIME")
+    if current == "":
+        del os.environ["ZENOH_RUNTIME"]  # zenoh panics on an empty value
+    if runtime and not current:
+        os.environ["ZENOH_RUNTIME"] = runtime
+
+
+def open_router(
+    listen: Sequence[str] = ("tcp/127.0.0.1:7447",), lowlatency: bool | None = None
+) -> zenoh.Session:
+    """A Zenoh router in this process (zenoh-python opens a session in router mode).
+
+    ``lowlatency`` must match the peers' (default: the ZenohConfig default).
+    """
+    zc = ZenohConfig(mode="router", connect=[], listen=list(listen))
+    if lowlatency is not None:
+        zc.lowlatency = lowlatency
+    return open_session(zc)
 
 
 # QoS presets of DESIGN section 3.
@@ -95,6 +120,12 @@ _QOS: dict[str, dict[str, Any]] = {
         "congestion_control": zenoh.CongestionControl.BLOCK,
     },
     "bulk": {"priority": zenoh.Priority.DATA_LOW},
+}
+# Recording copies in lockstep are data too (the pilot's and the gateway's view of the
+# robot, and the report): reliable and blocking like the control traffic, at low priority.
+_QOS["record_lockstep"] = {
+    **_QOS["bulk"],
+    "congestion_control": zenoh.CongestionControl.BLOCK,
 }
 # Lockstep cannot lose a message (a consumer would wait for it until its timeout), and it
 # has at most a few messages in flight per edge, so its control traffic blocks instead of
@@ -120,6 +151,7 @@ class Publisher:
         qos: str,
         record_key: str | None = None,
         record_every: int = 0,
+        record_qos: str = "bulk",
     ) -> None:
         if qos not in _QOS:
             raise ValueError(f"qos {qos!r}: allowed values: control, event, bulk")
@@ -131,7 +163,7 @@ class Publisher:
         self.sent = 0
         self._every = record_every
         self._rec = (
-            session.declare_publisher(record_key, **_QOS["bulk"])
+            session.declare_publisher(record_key, **_QOS[record_qos])
             if record_key is not None and record_every > 0
             else None
         )
@@ -468,7 +500,9 @@ class Node:
         if qos == "control" and self.lockstep:
             qos = "control_lockstep"  # type: ignore[assignment]
         every = self.cfg.record.every if record and qos != "event" else 0
-        pub = Publisher(self.session, key, qos, self.keys.rec(key) if every else None, every)
+        rec_qos = "record_lockstep" if self.lockstep else "bulk"
+        rec_key = self.keys.rec(key) if every else None
+        pub = Publisher(self.session, key, qos, rec_key, every, rec_qos)
         self._publishers.append(pub)
         return pub
 
@@ -707,6 +741,7 @@ class Node:
         except config_mod.ConfigError as exc:
             print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
             return 2
+        pin_cpus(cfg.timing.cpus, cls.SERVICE)  # before any thread exists: all inherit it
         stop = threading.Event()
 
         def on_signal(signum: int, _frame: Any) -> None:
@@ -719,6 +754,10 @@ class Node:
         except Exception as exc:
             print(f"{cls.SERVICE}: cannot start: {type(exc).__name__}: {exc}", file=sys.stderr)
             return 1
+        # What exists now (modules, models, matrices) lives as long as the process: keep it
+        # out of the collector's generations so a collection in the loop stays short.
+        gc.collect()
+        gc.freeze()
         thread = node.start()
         # The main thread stays in Python so that signal handlers run promptly.
         while thread.is_alive() and not stop.is_set():
@@ -729,6 +768,19 @@ class Node:
             print(f"{cls.SERVICE}: loop did not stop within 1.5 s", file=sys.stderr)
             return 1
         return node.exit_code
+
+
+def pin_cpus(cpus: Sequence[int], who: str) -> None:
+    """Run this process on ``cpus`` (those that exist here); no-op when empty."""
+    if not cpus or not hasattr(os, "sched_setaffinity"):
+        return
+    allowed = os.sched_getaffinity(0)
+    usable = sorted(set(cpus) & allowed)
+    if not usable:
+        log.warning("%s: timing.cpus %s: none of them is available (have %s); not pinned",
+                    who, list(cpus), sorted(allowed))  # fmt: skip
+        return
+    os.sched_setaffinity(0, usable)
 
 
 def service_argparser(service: str) -> argparse.ArgumentParser:
@@ -840,9 +892,15 @@ class Subscription(Generic[M]):
         self._sub.undeclare()
 
 
-def declare_publisher(session: zenoh.Session, key: str, qos: QoS = "control") -> Publisher:
-    """A publisher for tools outside a Node."""
-    return Publisher(session, key, qos)
+def declare_publisher(
+    session: zenoh.Session,
+    key: str,
+    qos: QoS = "control",
+    record_key: str | None = None,
+    record_every: int = 0,
+) -> Publisher:
+    """A publisher for tools outside a Node (``record_key``: with a recording copy)."""
+    return Publisher(session, key, qos, record_key, record_every)
 
 
 def _plain(value: Any) -> Any:

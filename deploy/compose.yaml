@@ -1,6 +1,8 @@
 # The composition root. One service per container; the launcher (`telelocomotion run|up`)
 # reads this same file and runs each `command:` as a local process, so the file is
 # exercised on machines without Docker. ${VAR:-default} is interpolated as Compose does.
+# CPU placement: the robot side (sim, controller) on TL_CPUS_ROBOT, the human side
+# (reference, gateway, pilot) on TL_CPUS_HUMAN; "[]" leaves a side to the OS.
 #
 #   docker compose -f deploy/compose.yaml --profile pilot up      # whole stack, virtual pilot
 #   docker compose -f deploy/compose.yaml up                      # with a real cRIO
@@ -37,6 +39,7 @@ services:
     command: >-
       python -m services.sim --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.cpus=${TL_CPUS_ROBOT:-[0]}
       --set timing.wait_for_start=${TL_WAIT_FOR_START:-false}
 
   controller:
@@ -45,6 +48,7 @@ services:
     command: >-
       python -m services.controller --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.cpus=${TL_CPUS_ROBOT:-[0]}
 
   reference:
     <<: *service
@@ -52,6 +56,7 @@ services:
     command: >-
       python -m services.reference --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
 
   hmi_gateway:
     <<: *service
@@ -59,6 +64,7 @@ services:
     command: >-
       python -m services.hmi_gateway --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
       --set udp.bind_port=${TL_HMI_PORT:-54003}
       --set udp.bind_host="${TL_HMI_BIND:-0.0.0.0}"
       --set 'udp.allow=["${TL_CRIO_ADDR:-127.0.0.1}"]'
@@ -70,6 +76,7 @@ services:
     command: >-
       python -m services.pilot --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
       --set pilot.scenario="${TL_SCENARIO:-velocity-tracking}"
       --set udp.gateway_port=${TL_HMI_PORT:-54003}
       --set udp.gateway_host="${TL_HMI_HOST:-127.0.0.1}"

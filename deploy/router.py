@@ -20,6 +20,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "use tcp/0.0.0.0:7447 across hosts)",
     )
     args = parser.parse_args(argv)
+    from common.config import ConfigError, ServiceConfig, load
     from common.node import open_router
 
     stop = threading.Event()
@@ -27,7 +28,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     listen = args.listen or [DEFAULT_LISTEN]
     try:
-        session = open_router(listen)
+        # The transport settings must match the peers': TELE_ZENOH__LOWLATENCY as theirs.
+        zc = load(ServiceConfig).zenoh
+    except ConfigError as exc:
+        print(f"router: config error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        session = open_router(listen, lowlatency=zc.lowlatency)
     except Exception as exc:
         print(f"router: cannot listen on {listen}: {exc}", file=sys.stderr)
         return 1

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from common.config import ConfigError, ServiceConfig, load
@@ -30,7 +32,7 @@ def test_precedence_defaults_file_env_cli(tmp_path) -> None:
     [
         (
             "[timing]\nmodee = 1\n",
-            r"unknown config key 'timing.modee'.*file .*allowed keys here: dt",
+            r"unknown config key 'timing.modee'.*file .*allowed keys here: cpus, dt",
         ),
         (
             '[timing]\nmode = "fast"\n',
@@ -84,3 +86,18 @@ def test_keys_from_one_namespace() -> None:
     for bad in ("", "a/b", "x*", " a"):
         with pytest.raises(ValueError):
             Keys(bad)
+
+
+def test_cpus_from_the_command_line_and_pinning() -> None:
+    from common.node import pin_cpus
+
+    cfg = load(ServiceConfig, overrides=["timing.cpus=[0]"], env={})
+    assert cfg.timing.cpus == [0]
+    before = os.sched_getaffinity(0)
+    try:
+        pin_cpus([0], "test")
+        assert os.sched_getaffinity(0) == {0}
+        pin_cpus([4096], "test")  # no such CPU: a warning, the placement is kept
+        assert os.sched_getaffinity(0) == {0}
+    finally:
+        os.sched_setaffinity(0, before)

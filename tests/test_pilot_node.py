@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from common.config import RecordConfig
 from common.messages import Event, HapticCommand, HumanState, RobotState
 from common.node import Subscription, declare_publisher, open_session
 from services.hmi_gateway.config import CodecConfig, HmiGatewayConfig, UdpConfig
@@ -25,7 +26,11 @@ class RobotSide(threading.Thread):
         super().__init__(daemon=True)
         self.sub = Subscription(session, keys.human_state, HumanState, capacity=8192)
         self.hap = declare_publisher(session, keys.haptic)
-        self.rob = declare_publisher(session, keys.robot_state)
+        # Like the sim: the pilot watches the robot through the recording copy.
+        every = RecordConfig().every
+        self.rob = declare_publisher(
+            session, keys.robot_state, record_key=keys.rec(keys.robot_state), record_every=every
+        )
         self.stop = threading.Event()
         self.humans: list[HumanState] = []
 

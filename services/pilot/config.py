@@ -28,7 +28,9 @@ class PilotCodecConfig:
 @dataclass
 class PilotRunConfig:
     scenario: str = "velocity-tracking"  # a name in services/pilot/scenarios/ or a path
-    robot_feedback: bool = True  # read RobotState(k-2) as visual feedback (False: alone)
+    # Watch the robot (visual feedback): RobotState(k-2), or with recording on its newest
+    # recorded copy at or before k-2 (every record.every ticks; a person sees at ~60 Hz).
+    robot_feedback: bool = True  # False: step alone
     lean_mapping: Literal["detected", "nominal"] = "detected"
     start_wait_s: float = 0.1  # without a robot, place the target after this
 

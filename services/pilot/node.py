@@ -8,6 +8,7 @@ it sends at 1 kHz by the wall clock (Pacer) and uses the latest reply and RobotS
 from __future__ import annotations
 
 import dataclasses
+import math
 import socket
 import time
 
@@ -62,10 +63,16 @@ class PilotNode(Node):
         self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
         self.address = self.sock.getsockname()
         self.feedback = cfg.pilot.robot_feedback
+        # The recording copy spares the sim a 1 kHz link (the gateway watches it too).
+        self._view_every = max(1, cfg.record.every)
+        robot_key = (
+            self.keys.rec(self.keys.robot_state) if cfg.record.every else self.keys.robot_state
+        )
         if self.lockstep and self.feedback:
-            self.robot_in = self.lockstep_input(self.keys.robot_state, RobotState)
+            self.robot_in = self.lockstep_input(robot_key, RobotState)
         else:
-            self.robot_in = self.latest_input(self.keys.robot_state, RobotState)
+            self.robot_in = self.latest_input(robot_key, RobotState)
+        self._view: RobotState | None = None
         self.force = np.zeros(2)
         self.tick = 0
         self.replies = 0
@@ -84,7 +91,8 @@ class PilotNode(Node):
         except WireError as exc:
             self.count(f"reply_{exc.reason}")
             return False
-        if not np.isfinite(r.force).all():
+        fx, fy = r.force.tolist()
+        if not (math.isfinite(fx) and math.isfinite(fy)):
             self.count("reply_nonfinite")
             self.force[:] = 0.0
             return True
@@ -145,6 +153,21 @@ class PilotNode(Node):
                        scenario=self.core.scenario.name, **ev.payload())  # fmt: skip
         return self.codec.encode_state(out.sample)
 
+    def _robot_view(self, tick: int) -> RobotState | None:
+        """Lockstep: the newest robot state the pilot sees at ``tick`` (held between copies)."""
+        want = tick - tick % self._view_every
+        if self._view is not None and self._view.tick == want:
+            return self._view
+        try:
+            self._view = self.robot_in.wait_for(want)
+        except LockstepTimeout:
+            # A person keeps stepping when the robot's picture freezes: no visual feedback
+            # this tick (the node base has reported the fault).
+            self._view = None
+            if not self.stopping.is_set():
+                self.count("robot_timeouts")
+        return self._view
+
     def loop_lockstep(self) -> None:
         while not self.stopping.is_set():
             self.process_control()
@@ -152,14 +175,9 @@ class PilotNode(Node):
             t0 = time.perf_counter()
             robot = None
             if self.feedback and k >= 2:
-                try:
-                    robot = self.robot_in.wait_for(k - 2)
-                except LockstepTimeout:
-                    if self.stopping.is_set():
-                        return
-                    # A person keeps stepping when the robot's picture freezes: no visual
-                    # feedback this tick (the node base has reported the fault).
-                    self.count("robot_timeouts")
+                robot = self._robot_view(k - 2)
+                if robot is None and self.stopping.is_set():
+                    return
             packet = self._step(k, robot)
             self.record_tick(time.perf_counter() - t0)
             if not self._send_and_wait(packet, k):
