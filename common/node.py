@@ -122,7 +122,7 @@ _QOS: dict[str, dict[str, Any]] = {
     "bulk": {"priority": zenoh.Priority.DATA_LOW},
 }
 # Recording copies in lockstep are data too (the pilot's and the gateway's view of the
-# robot, and the report): reliable and blocking like the control traffic, at low priority.
+# robot, and the report): blocking like the control traffic, at low priority.
 _QOS["record_lockstep"] = {
     **_QOS["bulk"],
     "congestion_control": zenoh.CongestionControl.BLOCK,

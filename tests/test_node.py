@@ -349,3 +349,22 @@ def test_pacer_counts_overruns() -> None:
     time.sleep(0.02)
     missed = pacer.wait()
     assert missed >= 5 and pacer.overruns == missed
+
+
+def test_one_thread_zenoh_runtime(tmp_path) -> None:
+    """A session opened with the default config runs zenoh on one worker thread."""
+    script = (
+        "import pathlib\n"
+        "from common.config import ZenohConfig\n"
+        "from common.node import open_session\n"
+        "with open_session(ZenohConfig(connect=[], listen=['tcp/127.0.0.1:0'])):\n"
+        "    tasks = pathlib.Path('/proc/self/task').glob('*/comm')\n"
+        "    names = [p.read_text().strip() for p in tasks]\n"
+        "    print(' '.join(names))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"} | {"PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=60, check=True).stdout.split()  # fmt: skip
+    pools = {name.split("-")[0] for name in out if "-" in name}
+    assert "app" in pools, out
+    assert not pools & {"rx", "tx", "acc", "net"}, out
