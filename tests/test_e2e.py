@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -49,6 +50,15 @@ def _max_tick(mcap: Path, kind: str = "RobotState") -> int:
     return max(ticks, default=-1)
 
 
+def _kill_tree(proc: subprocess.Popen) -> None:
+    """A failed test must not leave services behind (each runs in its own session)."""
+    if proc.poll() is None:
+        for kid in _children(proc.pid):
+            with contextlib.suppress(OSError):
+                os.kill(kid, signal.SIGKILL)
+        proc.kill()
+
+
 def _launch(scenario: str, out: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen(
@@ -79,8 +89,7 @@ def test_launcher_stand_then_sigterm(tmp_path) -> None:
         gone_after = time.monotonic() - t0
         log = proc.stdout.read().decode()
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        _kill_tree(proc)
     assert not [k for k in kids if _alive(k)]
     assert code == 0, log
     metrics = json.loads((out / "metrics.json").read_text())
@@ -105,8 +114,7 @@ def test_killing_the_controller_mid_walk_is_safe(tmp_path) -> None:
         code = proc.wait(timeout=60)  # nothing hangs
         log = proc.stdout.read().decode()
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        _kill_tree(proc)
     assert code == 1 and "controller exited unexpectedly" in log, log
     events = json.loads((out / "events.json").read_text())
     sim_faults = [e for e in events if e["kind"] == "fault" and e["source"] == "sim"]
