@@ -75,6 +75,22 @@ class HmiSample:
     dsp_trigger: float = 0.0  # tello-hmi: DSP_ctrl_trigger_val
     values: np.ndarray | None = None  # every float of the packet as decoded (for checks)
 
+    @classmethod
+    def from_values(cls, time: float, seq: int | None, values: np.ndarray) -> HmiSample:
+        """A sample whose vectors are views of ``values``, in TELE_STATE_FIELDS order."""
+        return cls(
+            time=time,
+            seq=seq,
+            com_pos=values[0:2],
+            com_vel=values[2:4],
+            cop=values[4:6],
+            torso_rpy=values[6:9],
+            foot_pos=values[9:15].reshape(2, 3),
+            foot_vel=values[15:21].reshape(2, 3),
+            wrench=values[21:27],
+            values=values,
+        )
+
 
 @dataclass(slots=True)
 class HapticReply:
@@ -173,18 +189,7 @@ def decode_state_tele(data: bytes) -> HmiSample:
     _magic, _v, _k, flags, seq, t = _TELE_HEAD.unpack_from(data, 0)
     values = np.frombuffer(data, dtype="<f4", count=TELE_STATE_NFLOAT, offset=20).astype(float)
     values.flags.writeable = False  # a decoded packet is read-only (its fields are views)
-    out = HmiSample(
-        time=t,
-        seq=seq,
-        com_pos=values[0:2],
-        com_vel=values[2:4],
-        cop=values[4:6],
-        torso_rpy=values[6:9],
-        foot_pos=values[9:15].reshape(2, 3),
-        foot_vel=values[15:21].reshape(2, 3),
-        wrench=values[21:27],
-        values=values,
-    )  # the TELE_STATE_FIELDS order
+    out = HmiSample.from_values(t, seq, values)
     if flags & STATE_CONTACT_VALID:
         out.contact = (bool(flags & STATE_CONTACT_LEFT), bool(flags & STATE_CONTACT_RIGHT))
     return out

@@ -396,7 +396,7 @@ class HumanModel:
         fy = float(force[1]) if math.isfinite(force[1]) else 0.0
         ydd = self._w2 * (self.y - py) + fy / p.mass if self.stepping else fy / p.mass
         (lx, ly, _), (rx, ry, _) = self.foot
-        # every vector of the sample as a view of one array
+        # every vector of the sample as a view of one array (TELE_STATE_FIELDS order)
         v = np.array(
             (
                 *(self.x + p.com_noise * n_x, self.y + p.com_noise * n_y),  # com_pos
@@ -410,15 +410,5 @@ class HumanModel:
                 *(p.mass * self.xdd - fx, p.mass * ydd - fy, p.mass * p.g, 0.0, 0.0, 0.0),
             )
         )
-        return HmiSample(
-            time=t,
-            seq=seq,
-            com_pos=v[0:2],
-            com_vel=v[2:4],
-            cop=v[4:6],
-            torso_rpy=v[6:9],
-            foot_pos=v[9:15].reshape(2, 3),
-            foot_vel=v[15:21].reshape(2, 3),
-            wrench=v[21:27],
-            contact=None,  # the gateway derives contact from foot z, as for tello-hmi
-        )
+        # contact stays None: the gateway derives it from foot z, as for tello-hmi
+        return HmiSample.from_values(t, seq, v)
