@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -53,14 +54,13 @@ def run() -> list[Row]:
         row("codec RobotState encode", time_us(msg.to_bytes, 5000)),
         row("codec RobotState decode", time_us(lambda: RobotState.from_bytes(payload), 5000)),
     ]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     router = open_router([endpoint])
-    cfg = ServiceConfig(zenoh=ZenohConfig(connect=[endpoint]))
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    echo = subprocess.Popen(
+    echo = subprocess.Popen(  # a subscriber on the far side, so each put goes on the wire
         [sys.executable, "-m", "bench.echo", "--connect", endpoint], cwd=ROOT, env=env
     )
-    node = Node("bench_ping", cfg)
+    node = Node("bench_publish", ServiceConfig(zenoh=ZenohConfig(connect=[endpoint])))
     try:
         watch = LivelinessWatch(node.session, node.keys)
         end = time.monotonic() + 15
@@ -68,36 +68,55 @@ def run() -> list[Row]:
             time.sleep(0.02)
         watch.undeclare()
         pub = node.publisher(f"{node.keys.ns}/bench/ping")
-        back = node.latest_input(f"{node.keys.ns}/bench/pong", RobotState)
-        rows.append(row("zenoh publish cost (RobotState)", time_us(lambda: pub.put(msg), 3000)))
         time.sleep(0.5)
-        back.poll()
-        rtts = []
-        for k in range(3000):
-            m = RobotState(tick=k)
-            t0 = time.perf_counter_ns()
-            pub.put(m)
-            got = back.wait(1.0)
-            dt = (time.perf_counter_ns() - t0) / 1e3
-            if got is not None and got.tick == k:
-                rtts.append(dt)
-            time.sleep(0.0002)
-        rows.append(
-            row(
-                "zenoh hop between processes (RTT/2)",
-                [r / 2 for r in rtts[100:]],
-                target="<= 100 us p50",
-                note="peer-to-peer via router discovery",
-            )
-        )
+        rows.append(row("zenoh publish cost (RobotState)", time_us(lambda: pub.put(msg), 3000)))
     finally:
         node.close()
         echo.terminate()
         echo.wait(5)
         router.close()
+    # The stack puts its 1 kHz pair (sim, controller) on one CPU; the other placements show
+    # what a wake-up across CPUs costs on this VM.
+    for placement, ping_cpus, echo_cpus in (
+        ("both on one CPU", "[0]", "[0]"),
+        ("on two CPUs", "[0]", "[1]"),
+        ("unpinned", "[]", "[]"),
+    ):
+        rows.append(_node_hop(env, placement, ping_cpus, echo_cpus))
     for lowlatency in (False, True):
         rows.append(_raw_hop(env, lowlatency))
     return rows
+
+
+def _node_hop(env: dict, placement: str, ping_cpus: str, echo_cpus: str) -> Row:
+    """RobotState ping-pong between two Node processes (codec and Node included)."""
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    router = open_router([endpoint])
+    common = ["--connect", endpoint, "--listen", "tcp/127.0.0.1:0"]
+    echo = subprocess.Popen(
+        [sys.executable, "-m", "bench.echo", *common, "--set", f"timing.cpus={echo_cpus}"],
+        cwd=ROOT, env=env,
+    )  # fmt: skip
+    try:
+        ping = subprocess.run(
+            [sys.executable, "-m", "bench.echo", "--ping", "3000", *common,
+             "--set", f"timing.cpus={ping_cpus}"],
+            cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+    finally:
+        echo.terminate()
+        echo.wait(5)
+        router.close()
+    if ping.returncode != 0 or not ping.stdout.strip():
+        raise RuntimeError(f"hop ping failed ({ping.returncode}): {ping.stderr[-500:]}")
+    rtts = json.loads(ping.stdout.strip().splitlines()[-1])
+    return row(
+        f"zenoh hop between processes (RTT/2), {placement}",
+        [r / 2 for r in rtts[100:]],
+        target="<= 100 us p50",
+        note=f"Node + codec, peer-to-peer via router discovery; cpus ping {ping_cpus} "
+        f"echo {echo_cpus}",
+    )
 
 
 def _raw_hop(env: dict, lowlatency: bool) -> Row:

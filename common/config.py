@@ -82,6 +82,11 @@ class TimingConfig:
     # between processes on one CPU cost no inter-processor interrupt, and each side's
     # ticks stay in its own core's cache (docs/architecture.md, "CPU placement").
     cpus: list[int] = field(default_factory=list)
+    # PM QoS for the whole machine while this process runs: 0 keeps idle CPUs polling
+    # instead of halting (what cyclictest and tuned's latency profiles do), so a wake-up
+    # from the other side's CPU finds it running. -1 leaves the machine's setting alone.
+    # Needs write access to /dev/cpu_dma_latency (root); without it, a log line and no change.
+    cpu_dma_latency_us: int = 0
 
 
 @dataclass
@@ -122,8 +127,9 @@ class RecordConfig:
 
     # Every publisher of a 1 kHz stream also puts one message in `every` (by tick) on
     # tele/{robot}/rec/<key>, which is what the recorder and the launcher subscribe to.
-    # 1 records everything; 0 turns the copies off.
-    every: int = 5
+    # 1 records everything; 0 turns the copies off. 10 (100 Hz) keeps ~30 samples per step
+    # for the figures; 5 cost the full stack ~5 % of its real-time factor in deliveries.
+    every: int = 10
 
 
 @dataclass

@@ -23,6 +23,7 @@ import logging
 import math
 import os
 import signal
+import struct
 import sys
 import threading
 import time
@@ -142,7 +143,12 @@ _QOS["control_lockstep"] = {
 # Publishers and inputs
 # ----------------------------------------------------------------------------------------
 class Publisher:
-    """A declared publisher of messages with a per-publisher sequence counter."""
+    """A declared publisher of messages with a per-publisher sequence counter.
+
+    ``only_when_matched``: skip the encode and the put while no subscriber matches the key
+    (Zenoh's matching status), for streams nobody may be listening to (ControllerStatus at
+    1 kHz: the recorder takes the decimated copy). The recording copy is always sent.
+    """
 
     def __init__(
         self,
@@ -152,6 +158,7 @@ class Publisher:
         record_key: str | None = None,
         record_every: int = 0,
         record_qos: str = "bulk",
+        only_when_matched: bool = False,
     ) -> None:
         if qos not in _QOS:
             raise ValueError(f"qos {qos!r}: allowed values: control, event, bulk")
@@ -161,31 +168,57 @@ class Publisher:
         self._pub = session.declare_publisher(key, **_QOS[qos])
         self._seq = 0
         self.sent = 0
+        self._calls = 0  # puts asked for: numbers the recording copies of tick-less messages
+        self.skipped = 0  # puts not made: nobody matched (only_when_matched)
         self._every = record_every
         self._rec = (
             session.declare_publisher(record_key, **_QOS[record_qos])
             if record_key is not None and record_every > 0
             else None
         )
+        self.matched = True
+        self._matching = None
+        if only_when_matched:
+            # The callback only stores a bool; the loop reads it (no Zenoh call per tick).
+            self._matching = self._pub.declare_matching_listener(self._on_matching)
+            self.matched = self._pub.matching_status.matching
+
+    def _on_matching(self, status: Any) -> None:
+        self.matched = status.matching
 
     def next_seq(self) -> int:
         self._seq += 1
         return self._seq
 
+    def wanted(self, tick: int) -> bool:
+        """Whether ``put`` of a message of ``tick`` would send anything."""
+        return self.matched or (
+            self._rec is not None and (tick if tick >= 0 else self._calls + 1) % self._every == 0
+        )
+
     def put(self, msg: Message) -> None:
+        self._calls += 1
+        n = msg.tick if msg.tick >= 0 else self._calls
+        rec = self._rec is not None and n % self._every == 0
+        if not (self.matched or rec):
+            self.skipped += 1
+            return
         payload = msg.to_bytes()
-        self._pub.put(payload)
-        self.sent += 1
-        if self._rec is not None:
-            n = msg.tick if msg.tick >= 0 else self.sent
-            if n % self._every == 0:
-                self._rec.put(payload)
+        if self.matched:
+            self._pub.put(payload)
+            self.sent += 1
+        else:
+            self.skipped += 1
+        if rec:
+            self._rec.put(payload)
 
     def put_bytes(self, payload: bytes) -> None:
         self._pub.put(payload)
         self.sent += 1
 
     def undeclare(self) -> None:
+        if self._matching is not None:
+            self._matching.undeclare()
         self._pub.undeclare()
         if self._rec is not None:
             self._rec.undeclare()
@@ -495,14 +528,16 @@ class Node:
         self._service_thread.start()
 
     # -- declarations -----------------------------------------------------------------
-    def publisher(self, key: str, qos: QoS = "control", record: bool = True) -> Publisher:
+    def publisher(
+        self, key: str, qos: QoS = "control", record: bool = True, only_when_matched: bool = False
+    ) -> Publisher:
         """A publisher; ``record`` adds the decimated recording copy (1 kHz streams)."""
         if qos == "control" and self.lockstep:
             qos = "control_lockstep"  # type: ignore[assignment]
         every = self.cfg.record.every if record and qos != "event" else 0
         rec_qos = "record_lockstep" if self.lockstep else "bulk"
         rec_key = self.keys.rec(key) if every else None
-        pub = Publisher(self.session, key, qos, rec_key, every, rec_qos)
+        pub = Publisher(self.session, key, qos, rec_key, every, rec_qos, only_when_matched)
         self._publishers.append(pub)
         return pub
 
@@ -742,6 +777,11 @@ class Node:
             print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
             return 2
         pin_cpus(cfg.timing.cpus, cls.SERVICE)  # before any thread exists: all inherit it
+        try:
+            hold_cpu_dma_latency(cfg.timing.cpu_dma_latency_us, cls.SERVICE)
+        except ValueError as exc:
+            print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
+            return 2
         stop = threading.Event()
 
         def on_signal(signum: int, _frame: Any) -> None:
@@ -781,6 +821,29 @@ def pin_cpus(cpus: Sequence[int], who: str) -> None:
                     who, list(cpus), sorted(allowed))  # fmt: skip
         return
     os.sched_setaffinity(0, usable)
+
+
+_PM_QOS_FDS: list[int] = []  # held open for the life of the process: closing ends the request
+
+
+def hold_cpu_dma_latency(us: int, who: str, path: str = "/dev/cpu_dma_latency") -> bool:
+    """Ask the kernel for at most ``us`` microseconds of CPU wake-up latency (PM QoS).
+
+    The request lasts while the file stays open, so it ends with the process however it
+    ends. Returns whether it was made; -1 makes none.
+    """
+    if us == -1:
+        return False
+    if us < 0:
+        raise ValueError(f"timing.cpu_dma_latency_us = {us}: allowed values: -1 or >= 0")
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CLOEXEC)
+    except OSError as exc:
+        log.info("%s: timing.cpu_dma_latency_us not applied (%s: %s)", who, path, exc.strerror)
+        return False
+    os.write(fd, struct.pack("<i", us))
+    _PM_QOS_FDS.append(fd)
+    return True
 
 
 def service_argparser(service: str) -> argparse.ArgumentParser:

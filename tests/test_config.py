@@ -32,7 +32,7 @@ def test_precedence_defaults_file_env_cli(tmp_path) -> None:
     [
         (
             "[timing]\nmodee = 1\n",
-            r"unknown config key 'timing.modee'.*file .*allowed keys here: cpus, dt",
+            r"unknown config key 'timing.modee'.*file .*allowed keys here: cpu_dma_latency_us",
         ),
         (
             '[timing]\nmode = "fast"\n',
@@ -101,3 +101,27 @@ def test_cpus_from_the_command_line_and_pinning() -> None:
         assert os.sched_getaffinity(0) == {0}
     finally:
         os.sched_setaffinity(0, before)
+
+
+def test_cpu_dma_latency_request(tmp_path) -> None:
+    import struct
+
+    from common import node
+
+    cfg = load(ServiceConfig, overrides=["timing.cpu_dma_latency_us=-1"], env={})
+    assert cfg.timing.cpu_dma_latency_us == -1
+    assert load(ServiceConfig, env={}).timing.cpu_dma_latency_us == 0  # the real-time default
+    assert node.hold_cpu_dma_latency(-1, "test") is False  # leaves the machine alone
+    with pytest.raises(ValueError, match=r"timing\.cpu_dma_latency_us"):
+        node.hold_cpu_dma_latency(-5, "test")
+    assert node.hold_cpu_dma_latency(0, "test", path=str(tmp_path / "no" / "dev")) is False
+    dev = tmp_path / "cpu_dma_latency"  # a stand-in for the device: the request is an int32
+    dev.write_bytes(b"")
+    held = list(node._PM_QOS_FDS)
+    try:
+        assert node.hold_cpu_dma_latency(20, "test", path=str(dev)) is True
+        assert struct.unpack("<i", dev.read_bytes()) == (20,)
+    finally:
+        for fd in set(node._PM_QOS_FDS) - set(held):
+            os.close(fd)
+            node._PM_QOS_FDS.remove(fd)

@@ -11,6 +11,7 @@ import pytest
 from common.config import load
 from common.messages import LEFT, RIGHT, ControlMode, Phase, Reference, RobotState
 from common.robot import load_robot, torque_speed_limit
+from services.controller import core as core_module
 from services.controller.blend import sigmoid_blend
 from services.controller.config import ControllerConfig
 from services.controller.core import QP_REUSED, QP_SOLVED, ControllerCore
@@ -173,6 +174,26 @@ def test_non_finite_state_gives_damping_command_never_nan():
     # the next good state is controlled normally again
     cmd, status, _ = ctl.step(st, None, 1)
     assert cmd.mode == ControlMode.TORQUE and status.qp_status == QP_SOLVED
+
+
+def test_non_finite_reference_is_dropped_with_a_fault_event():
+    sim, ctl = _sim_and_core()
+    st = sim.state()
+    ctl.step(st, None, 0)
+    good = Reference(com_pos=np.array([0.0, 0.0, 0.6]), z_cl=0.05)
+    _, _, events = ctl.step(st, good, 1)
+    assert not any(kind == "fault" for kind, _ in events)
+    fields = ("com_pos", "com_vel", "force_ff", "torso_rpy", "foothold", "s", "t_ssp", "z_cl")
+    for k, name in enumerate(fields, start=2):
+        value = getattr(good, name)
+        bad = np.full_like(value, np.nan) if isinstance(value, np.ndarray) else math.inf
+        cmd, _, events = ctl.step(st, good.replace(**{name: bad}), k)
+        assert ("fault", {"reason": "non-finite reference"}) in events, name
+        assert cmd.mode == ControlMode.TORQUE and np.isfinite(cmd.torque).all()
+    # values whose sum overflows are still finite, field by field
+    huge = good.replace(com_vel=np.array([1e308, 1e308, 0.0]), foothold=np.array([1e308, 0.0]))
+    assert core_module._ref_finite(huge)
+    assert not core_module._ref_finite(huge.replace(s=math.nan))
 
 
 def test_qp_failure_reuses_last_solution_10_ticks_then_faults():

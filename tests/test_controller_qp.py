@@ -10,6 +10,7 @@ from common.robot import J_MJ, load_robot
 from services.controller.force_distribution_qp import (
     N_VARS,
     CvxpyForceQP,
+    MotorMap,
     NativeForceQP,
     QPProblem,
     make_qp,
@@ -197,3 +198,19 @@ def test_motor_map_is_minus_J_MJ_T_J_T(kin):
         tau -= jacp.T @ f[3 * i : 3 * i + 3]
     tau_m = J_MJ.T @ tau[robot.dof_idx]
     np.testing.assert_allclose(motor_map(kin.J_points, J_MJ) @ f, tau_m, atol=1e-12)
+
+
+def test_motor_map_in_place_follows_the_kinematics_buffer(kin):
+    """MotorMap (the core's per-tick T) is motor_map to the bit, tick after tick."""
+    robot = load_robot()
+    mm = MotorMap(kin.J_points, J_MJ)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        qpos = np.array(robot.stand_qpos)
+        qpos[7:] += rng.normal(0.0, 0.1, len(qpos) - 7)
+        kin.update(qpos, np.zeros(16), with_bias=False)
+        np.testing.assert_array_equal(mm.update(), motor_map(kin.J_points, J_MJ))
+        J_legs = kin.J_points.reshape(2, 6, 5)
+        expected = np.zeros((10, N_VARS))
+        expected[:5, :6], expected[5:, 6:] = J_legs[0].T, J_legs[1].T
+        np.testing.assert_array_equal(mm.JT, expected)

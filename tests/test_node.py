@@ -320,6 +320,51 @@ def test_stop_wakes_a_blocked_lockstep_wait(make_cfg) -> None:
     assert node.exit_code == 0
 
 
+def test_unmatched_publisher_skips_until_a_subscriber_comes(make_cfg) -> None:
+    """only_when_matched: nothing encoded or sent without a subscriber, but the recording
+    copy still goes; a subscriber that appears starts the stream, one that leaves stops it."""
+    from dataclasses import replace
+
+    cfg = make_cfg(ServiceConfig)
+    a = Plain("a", replace(cfg, record=replace(cfg.record, every=5)))
+    b = Plain("b", make_cfg(ServiceConfig))
+    key = f"{a.keys.ns}/test/status"
+    try:
+        pub = a.publisher(key, qos="bulk", only_when_matched=True)
+        rec = Subscription(b.session, a.keys.rec(key), ControllerStatus)
+        copies: list[ControllerStatus] = []
+        k = 0
+
+        def ten_ticks() -> bool:
+            nonlocal k
+            for _ in range(10):
+                assert pub.wanted(k) == (k % 5 == 0)
+                pub.put(ControllerStatus(tick=k))
+                k += 1
+            time.sleep(0.02)
+            copies.extend(rec.drain())
+            return bool(copies)
+
+        assert wait_until(ten_ticks, timeout=3.0), "recording copy lost"
+        assert pub.sent == 0 and pub.skipped == k
+        assert all(c.tick % 5 == 0 for c in copies)
+        inp = b.fifo_input(key, ControllerStatus)
+        assert wait_until(lambda: pub.matched, timeout=3.0), "the subscriber never matched"
+        got: list[ControllerStatus] = []
+        assert wait_until(
+            lambda: pub.put(ControllerStatus(tick=11)) or got.extend(inp.drain()) or got,
+            timeout=3.0,
+        )
+        assert got[0].tick == 11 and pub.sent >= 1
+        inp.undeclare()
+        b._inputs.remove(inp)
+        assert wait_until(lambda: not pub.matched, timeout=3.0), "unmatching never seen"
+        rec.undeclare()
+    finally:
+        a.close()
+        b.close()
+
+
 def test_health_is_published(make_cfg) -> None:
     from tests.node_proc import EchoNode
 

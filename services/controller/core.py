@@ -33,9 +33,9 @@ from services.controller.blend import sigmoid_blend
 from services.controller.config import ControllerConfig
 from services.controller.force_distribution_qp import (
     N_VARS,
+    MotorMap,
     QPProblem,
     make_qp,
-    motor_map,
     wrench_map,
 )
 from services.controller.kinematics import RobotKinematics
@@ -113,16 +113,27 @@ class ControllerCore:
         self.st_kd = np.asarray(cfg.stance.kd, dtype=float)
         self.q_stand = np.asarray(self.robot.stand_leg_qpos, dtype=float)
         self.com_height = cfg.com_height if cfg.com_height > 0 else self._stand_com_height()
-        self._T = np.zeros((10, N_VARS))
         self._G = np.zeros((6, N_VARS))
         self._r = np.zeros((4, 3))
         self._fz_ub = np.zeros(4)
+        self._motor_map = MotorMap(self.kin.J_points, self.J_MJ)  # T and J^T, in place
+        # one QP problem, its arrays bound to the buffers above; per tick the rest is set
+        self._prob = QPProblem(
+            r=self._r,
+            wrench_desired=np.zeros(6),
+            T=self._motor_map.T,
+            motor_limit=np.zeros(10),
+            fz_ub=self._fz_ub,
+            f0=np.zeros(N_VARS),
+            G=self._G,
+        )
         self._swing_q_d = [self.q_stand[:5].copy(), self.q_stand[5:].copy()]
         self._leg_js = [slice(0, 5), slice(5, 10)]
-        self._q_post = [self.q_stand[js].copy() for js in self._leg_js]
-        for q_post in self._q_post:
-            q_post[0] = 0.0  # stance hip yaw holds the foot heading
-        self._tau = np.zeros(10)
+        # Eq. 15's posture targets and gains over both legs (stance_torque does both at once)
+        self._q_post = self.q_stand.copy()
+        self._q_post[[0, 5]] = 0.0  # stance hip yaw holds the foot heading
+        self._st_kp = np.tile(self.st_kp, 2)
+        self._st_kd = np.tile(self.st_kd, 2)
         self.info = TickInfo()
         self.reset()
 
@@ -196,8 +207,9 @@ class ControllerCore:
             rpy_d = np.array([0.0, 0.0, self.stand_yaw])
             ff = np.zeros(2)
         else:
-            p_d = np.array(ref.com_pos)
+            p_d = ref.com_pos
             if p_d[2] <= 0.2:  # a reference without height: keep the standing height
+                p_d = p_d.copy()
                 p_d[2] = self.stand_target[2]
             v_d = ref.com_vel
             rpy_d = ref.torso_rpy
@@ -225,21 +237,15 @@ class ControllerCore:
 
         # -- Eq. 14: force distribution ------------------------------------------------------
         qd_m = np.dot(self.J_MJ_inv, kin.qd)
-        limit = torque_speed_limit(qd_m)
+        limit = torque_speed_limit(qd_m, out=qd_m)  # in place: the speeds are not used again
         np.subtract(kin.point_pos, kin.com, out=self._r)
         G = wrench_map(self._r, self._G)
-        T = motor_map(kin.J_points, self.J_MJ, self._T)
-        single = sm.state == "ssp"
-        prob = QPProblem(
-            r=self._r,
-            wrench_desired=Fd,
-            T=T,
-            motor_limit=limit * self.cfg.qp.motor_limit_fraction,
-            fz_ub=fz_ub,
-            f0=self.f_last,
-            weights=self.w_ssp if single else self.w_dsp,
-            G=G,
-        )
+        self._motor_map.update()  # T = -J_MJ^T J^T
+        prob = self._prob
+        prob.wrench_desired = Fd
+        prob.motor_limit = limit * self.cfg.qp.motor_limit_fraction
+        prob.f0 = self.f_last
+        prob.weights = self.w_ssp if sm.state == "ssp" else self.w_dsp
         res = self.qp.solve(prob)
         info = self.info
         info.qp_iterations = res.iterations
@@ -261,27 +267,21 @@ class ControllerCore:
             info.qp_status = QP_REUSED
 
         # -- Eq. 15 / Eq. 16-18 and the blend -------------------------------------------------
-        tau = self._tau
         q, qd, bias = kin.q, kin.qd, kin.bias
+        # Eq. 15 for both legs, then Eq. 18 and the blend on the (partly) swinging ones
+        tau = stance_torque(self._motor_map.JT, f, q, qd, self._q_post, self._st_kp, self._st_kd)
+        if self.cfg.stance.gravity_compensation:
+            tau += bias
         gc_sw = self.cfg.swing.gravity_compensation
-        gc_st = self.cfg.stance.gravity_compensation
         for leg in (LEFT, RIGHT):
-            js = self._leg_js[leg]
             w = swing_w[leg]  # 0 (stance) or 1 (swing) outside the blend windows
-            if w < 1.0:
-                tau_st = stance_torque(
-                    kin.J_points, f, leg, q[js], qd[js], self._q_post[leg], self.st_kp, self.st_kd
-                )
-                if gc_st:
-                    tau_st += bias[js]
-                tau_leg = tau_st if w == 0.0 else (1.0 - w) * tau_st
             if w > 0.0:
+                js = self._leg_js[leg]
                 q_d, qd_d = self._swing_joint_targets(leg, ref, t, robot, float(rpy_d[2]))
                 tau_sw = swing_pd(q_d, qd_d, q[js], qd[js], self.sw_kp, self.sw_kd)
                 if gc_sw:
                     tau_sw += bias[js]
-                tau_leg = tau_sw if w == 1.0 else tau_leg + w * tau_sw
-            tau[js] = tau_leg
+                tau[js] = tau_sw if w == 1.0 else (1.0 - w) * tau[js] + w * tau_sw
 
         tau_m = np.dot(self.J_MJ_T, tau)
         # np.clip(tau_m, -limit, limit) as two ufuncs (np.clip dispatch costs more than the clip)
@@ -294,7 +294,7 @@ class ControllerCore:
         info.f = f
         info.wrench_desired = Fd
         info.wrench_achieved = np.dot(G, f)
-        info.tau_joint = tau.copy()
+        info.tau_joint = tau
         info.tau_motor = tau_m
         info.motor_limit = limit
         info.fz_ub = fz_ub.copy()
@@ -420,7 +420,19 @@ def _finite(x: np.ndarray) -> bool:
 
 
 def _ref_finite(ref: Reference) -> bool:
-    return bool(
+    # One sum over every checked value: a NaN or inf anywhere makes it non-finite, and only
+    # then (or if finite values overflow it) are the fields tested one by one.
+    total = (
+        sum(ref.com_pos.tolist())
+        + sum(ref.com_vel.tolist())
+        + sum(ref.force_ff.tolist())
+        + sum(ref.torso_rpy.tolist())
+        + sum(ref.foothold.tolist())
+        + ref.s
+        + ref.t_ssp
+        + ref.z_cl
+    )
+    return math.isfinite(total) or bool(
         _finite(ref.com_pos)
         and _finite(ref.com_vel)
         and _finite(ref.force_ff)

@@ -112,6 +112,30 @@ def motor_map(J_points: np.ndarray, J_MJ: np.ndarray, out: np.ndarray | None = N
     return np.dot(-J_MJ.T, JT, out=out)
 
 
+class MotorMap:
+    """``motor_map`` bound to one J_points buffer that is updated in place every tick.
+
+    Keeps J^T (block diagonal, the zero blocks written once) and the negated transmission,
+    so a tick costs two block copies and one product; the same operands as motor_map, so
+    the same bits. J^T is public: Eq. 15 maps the same forces to joint torques with it.
+    """
+
+    def __init__(self, J_points: np.ndarray, J_MJ: np.ndarray) -> None:
+        J_legs = J_points.reshape(2, 6, 5)  # per leg the rows of [J_toe; J_heel]
+        if not np.shares_memory(J_legs, J_points):
+            raise ValueError("J_points must be C-contiguous: the map keeps a view of it")
+        self.JT = np.zeros((N_MOTORS, N_VARS))  # J^T: joint torques per unit point force
+        self.T = np.zeros((N_MOTORS, N_VARS))
+        self._blocks = [(self.JT[0:5, 0:6], J_legs[0].T), (self.JT[5:10, 6:12], J_legs[1].T)]
+        self._neg_J_MJ_T = -np.asarray(J_MJ).T
+
+    def update(self) -> np.ndarray:
+        """T (10x12) for the current J_points; J^T is updated too."""
+        for block, J_leg_T in self._blocks:
+            block[...] = J_leg_T
+        return np.dot(self._neg_J_MJ_T, self.JT, out=self.T)
+
+
 def _constraint_rows(mu: float) -> tuple[np.ndarray, int, int, int]:
     """Dense A template of the inequality system A f <= b (motor rows filled per tick).
 
@@ -189,34 +213,37 @@ class NativeForceQP:
         self._A_flat = self._A_rows * N_VARS + self._A_cols
         self._H = np.zeros((N_VARS, N_VARS))
         self._H_diag = self._H.reshape(-1)[:: N_VARS + 1]  # a view of H's diagonal
-        self._P_data = np.zeros(len(self._P_rows))
+        self._Gw = np.zeros((6, N_VARS))
+        self._2w1, self._2w2 = 2.0 * self.w1, 2.0 * self.w2
         self._b_friction = [0.0] * (self._fz0 - self._fr0)
         self._A_data = A_csc.data.copy()
         self._A_full = self._A_dense.copy()
+        self._A_plus = self._A_full[:N_MOTORS]  # +T f <= lim
+        self._A_minus = self._A_full[N_MOTORS : 2 * N_MOTORS]  # -T f <= lim
 
     def solve(self, prob: QPProblem) -> QPResult:
         G = wrench_map(prob.r, self._G) if prob.G is None else prob.G
         W = self.W if prob.weights is None else prob.weights
-        Gw = G * W[:, None]
+        Gw = np.multiply(G, W[:, None], out=self._Gw)
         # Eq. 14 as 1/2 f'Pf + q'f: P = 2(w1 G'WG + w2 I), q = -2(w1 G'W F_d + w2 f0)
         H = np.dot(Gw.T, G, out=self._H)
-        H *= 2.0 * self.w1
-        self._H_diag += 2.0 * self.w2
-        self._P_data = H.take(self._P_flat)
-        q = self._q
-        np.multiply(np.dot(Gw.T, prob.wrench_desired), -2.0 * self.w1, out=q)
-        q -= (2.0 * self.w2) * prob.f0
-        A = self._A_full
-        A[:N_MOTORS] = prob.T
-        np.negative(prob.T, out=A[N_MOTORS : 2 * N_MOTORS])
-        self._A_data = A.take(self._A_flat)
+        H *= self._2w1
+        self._H_diag += self._2w2
+        # q per entry in floats, with the same roundings as the ufuncs: (G'W F_d)_i (-2 w1),
+        # minus (2 w2) f0_i
+        gwf = np.dot(Gw.T, prob.wrench_desired).tolist()
+        c_wrench, c_du = -self._2w1, self._2w2
+        q_data = [g * c_wrench - c_du * f0 for g, f0 in zip(gwf, prob.f0.tolist(), strict=True)]
+        T = prob.T
+        np.copyto(self._A_plus, T)
+        np.negative(T, out=self._A_minus)
+        self._A_data = self._A_full.take(self._A_flat)
         # b in row order: +-T f <= lim, friction rows <= 0, then per point -f_z <= 0, f_z <= f_ub
         lim = np.maximum(prob.motor_limit, 0.0).tolist()
-        fz_rows = [0.0] * (2 * N_POINTS)
-        fz_rows[1::2] = np.minimum(prob.fz_ub, self.fz_max).tolist()
-        b_data = lim + lim + self._b_friction + fz_rows
+        u0, u1, u2, u3 = np.minimum(prob.fz_ub, self.fz_max).tolist()
+        b_data = lim + lim + self._b_friction + [0.0, u0, 0.0, u1, 0.0, u2, 0.0, u3]
         # lists: the binding reads a list much faster than a numpy array (same values)
-        P_data, q_data, A_data = self._P_data.tolist(), q.tolist(), self._A_data.tolist()
+        P_data, A_data = H.take(self._P_flat).tolist(), self._A_data.tolist()
         solver = self._solver
         t0 = time.perf_counter()
         solver.update(P=P_data, q=q_data, A=A_data, b=b_data)
@@ -228,7 +255,7 @@ class NativeForceQP:
         f = np.array(x, dtype=float)
         if ok and not (math.isfinite(sum(x)) or np.isfinite(f).all()):  # finite sum: all finite
             ok = False
-        return QPResult(f=f, ok=ok, status=status, iterations=int(sol.iterations), solve_time=dt)
+        return QPResult(f=f, ok=ok, status=status, iterations=sol.iterations, solve_time=dt)
 
 
 def _csc_pattern(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, sp.csc_matrix]:

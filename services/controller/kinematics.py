@@ -36,11 +36,9 @@ class RobotKinematics:
         self.qadr = np.asarray(robot.qpos_idx)
         self._dof = _index(self.dof)
         self._qadr = _index(self.qadr)
-        self._leg_dof = [_index(self.dof[5 * leg : 5 * leg + 5]) for leg in (0, 1)]
-        self._site_ids = [int(i) for i in (*self.contact_sites, *self.foot_sites)]
-        self._leg_points = [_index(self.contact_sites[2 * leg : 2 * leg + 2]) for leg in (0, 1)]
-        self._feet = _index(self.foot_sites)
         self._jac = np.zeros((6, 3, nv))  # contact points, then foot sites (C-contiguous rows)
+        site_ids = [int(i) for i in (*self.contact_sites, *self.foot_sites)]
+        self._jac_sites = [(self._jac[k], sid) for k, sid in enumerate(site_ids)]
         self._bias = np.zeros(nv)
         # views into MjData (the buffers live as long as self.d)
         d = self.d
@@ -49,12 +47,29 @@ class RobotKinematics:
         self._site_xpos = d.site_xpos
         self._qpos = d.qpos
         self._qvel = d.qvel
-        # outputs
-        self.point_pos = np.zeros((4, 3))  # contact points (world)
-        self.J_points = np.zeros((4, 3, 5))  # each point w.r.t. its own leg's joints
-        self.foot_pos = np.zeros((2, 3))  # foot-centre sites
-        self.J_feet = np.zeros((2, 3, 5))
-        self.J_feet_base = np.zeros((2, 3, 6))  # foot sites w.r.t. the floating base dofs
+        # outputs; the Jacobians and the site positions are views of one buffer each, so
+        # that one take() per tick gathers them (flat indices into _jac and site_xpos)
+        jac_out = np.zeros(4 * 3 * 5 + 2 * 3 * 5 + 2 * 3 * 6)
+        self.J_points = jac_out[:60].reshape(4, 3, 5)  # each point w.r.t. its own leg's joints
+        self.J_feet = jac_out[60:90].reshape(2, 3, 5)
+        self.J_feet_base = jac_out[90:].reshape(2, 3, 6)  # foot sites w.r.t. the base dofs
+        jac_idx = np.arange(self._jac.size).reshape(self._jac.shape)
+        self._jac_out = jac_out
+        self._jac_take = np.concatenate(
+            [
+                jac_idx[:2][:, :, self.dof[:5]].ravel(),
+                jac_idx[2:4][:, :, self.dof[5:]].ravel(),
+                jac_idx[4][:, self.dof[:5]].ravel(),
+                jac_idx[5][:, self.dof[5:]].ravel(),
+                jac_idx[4:, :, :6].ravel(),
+            ]
+        )
+        pos_out = np.zeros(6 * 3)
+        self.point_pos = pos_out[:12].reshape(4, 3)  # contact points (world)
+        self.foot_pos = pos_out[12:].reshape(2, 3)  # foot-centre sites
+        site_idx = np.arange(d.site_xpos.size).reshape(d.site_xpos.shape)
+        self._pos_out = pos_out
+        self._pos_take = site_idx[[*self.contact_sites, *self.foot_sites]].ravel()
         self.com = np.zeros(3)
         self.R = np.eye(3)
         self.rpy = np.zeros(3)
@@ -82,19 +97,10 @@ class RobotKinematics:
         # free-joint angular velocity is in the body frame
         np.dot(R, qvel[3:6], out=self.omega_world)
         self.com[:] = self._com_torso
-        jac = self._jac
-        for k, sid in enumerate(self._site_ids):
-            mujoco.mj_jacSite(m, d, jac[k], None, sid)
-        left, right = self._leg_dof
-        self.J_points[:2] = jac[:2, :, left]
-        self.J_points[2:] = jac[2:4, :, right]
-        self.J_feet[0] = jac[4][:, left]
-        self.J_feet[1] = jac[5][:, right]
-        self.J_feet_base[:] = jac[4:, :, :6]
-        xpos = self._site_xpos
-        self.point_pos[:2] = xpos[self._leg_points[0]]
-        self.point_pos[2:] = xpos[self._leg_points[1]]
-        self.foot_pos[:] = xpos[self._feet]
+        for jac_site, sid in self._jac_sites:
+            mujoco.mj_jacSite(m, d, jac_site, None, sid)
+        self._jac.take(self._jac_take, out=self._jac_out)  # J_points, J_feet, J_feet_base
+        self._site_xpos.take(self._pos_take, out=self._pos_out)  # point_pos, foot_pos
         if with_bias:
             mujoco.mj_comVel(m, d)
             mujoco.mj_rne(m, d, 0, self._bias)

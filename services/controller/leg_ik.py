@@ -17,11 +17,24 @@ One refinement pass recomputes the ankle point with the foot orientation actuall
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from common.messages import SIDES
+
+
+class _Frame(NamedTuple):
+    """The target-independent part of one IK call (plain floats, unpacked by ``_solve``)."""
+
+    side: int
+    torso_pos: list  # (3,)
+    R: list  # torso rotation, rows
+    q1: float  # hip yaw
+    yaw_rot: tuple  # cos, sin of q1 and of -q1
+    m_row: tuple  # (m20, n21): last row of R R_z(q1), first two entries
+    f0: tuple  # first guess of R_foot @ site
 
 
 class LegIK:
@@ -42,6 +55,12 @@ class LegIK:
             )
         self.lo = joint_ranges[:, 0].copy()
         self.hi = joint_ranges[:, 1].copy()
+        # the same geometry and ranges as floats for ``_solve`` (read once, not per call)
+        self._site = [p.tolist() for p in self.site]
+        self._hip = [p.tolist() for p in self.hip]
+        self._ranges = [self.lo.tolist(), self.hi.tolist()]
+        L1, L2 = self.L1, self.L2  # reach limits and the law of cosines' constants
+        self._two_link = (abs(L1 - L2) + 1e-4, L1 + L2 - 1e-5, L1 * L1, L2 * L2, 2.0 * L1 * L2)
 
     def solve(
         self,
@@ -53,7 +72,7 @@ class LegIK:
     ) -> np.ndarray:
         """Joint angles (5,) that put the foot-centre site at p_site (world), sole level."""
         p = np.asarray(p_site, dtype=float).tolist()
-        return np.array(self._solve(side, p, self._pose(torso_pos, torso_R), foot_yaw))
+        return np.array(self._solve(p, self._frame(side, torso_pos, torso_R, foot_yaw)))
 
     def solve_with_rate(
         self,
@@ -69,32 +88,19 @@ class LegIK:
         (relative to the torso), by a finite difference over dt: (q(p + v dt) - q(p)) / dt."""
         px, py, pz = np.asarray(p_site, dtype=float).tolist()
         vx, vy, vz = np.asarray(v_site, dtype=float).tolist()
-        pose = self._pose(torso_pos, torso_R)
-        q = self._solve(side, [px, py, pz], pose, foot_yaw)
-        q2 = self._solve(side, [px + vx * dt, py + vy * dt, pz + vz * dt], pose, foot_yaw)
+        frame = self._frame(side, torso_pos, torso_R, foot_yaw)  # shared by both solves
+        q = self._solve([px, py, pz], frame)
+        q2 = self._solve([px + vx * dt, py + vy * dt, pz + vz * dt], frame)
         return np.array(q), np.array([(b - a) / dt for a, b in zip(q, q2, strict=True)])
 
-    def _pose(self, torso_pos: np.ndarray, torso_R: np.ndarray) -> tuple[list, list, list]:
-        """Torso pose and the joint ranges as plain floats for ``_solve``."""
-        return (
-            np.asarray(torso_pos, dtype=float).tolist(),
-            np.asarray(torso_R, dtype=float).tolist(),
-            [self.lo.tolist(), self.hi.tolist()],
-        )
-
-    def _solve(
-        self, side: int, p_site: list, pose: tuple[list, list, list], foot_yaw: float
-    ) -> tuple[float, float, float, float, float]:
-        """The IK in scalar arithmetic (3x3 numpy products cost more than they compute).
-
-        Rotations written out: R_z(a) = [[c, -s, 0], [s, c, 0], [0, 0, 1]],
-        R_x(a) = [[1, 0, 0], [0, c, -s], [0, s, c]], R_y(a) = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
-        """
-        px, py, pz = p_site
-        (tx, ty, tz), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), (lo, hi) = pose
-        sx, sy, sz = self.site[side].tolist()
-        hx, hy, hz = self.hip[side].tolist()
-        L1, L2 = self.L1, self.L2
+    def _frame(
+        self, side: int, torso_pos: np.ndarray, torso_R: np.ndarray, foot_yaw: float
+    ) -> _Frame:
+        """What ``_solve`` needs that does not depend on the target, as plain floats."""
+        t = np.asarray(torso_pos, dtype=float).tolist()
+        R = np.asarray(torso_R, dtype=float).tolist()
+        (r00, _, _), (r10, _, _), (r20, r21, _) = R
+        lo, hi = self._ranges
         # yaw = desired foot yaw relative to the torso (the same in both passes)
         torso_yaw = math.atan2(r10, r00)
         q1 = (foot_yaw - torso_yaw + math.pi) % (2.0 * math.pi) - math.pi
@@ -103,8 +109,25 @@ class LegIK:
         cm, sm = math.cos(-q1), math.sin(-q1)
         m20, n21 = r20 * c1 + r21 * s1, -r20 * s1 + r21 * c1  # last row of R R_z(q1)
         # R_foot @ site, first guess R_foot = R_z(foot_yaw): sole level with the desired yaw
+        sx, sy, sz = self._site[side]
         c, s = math.cos(foot_yaw), math.sin(foot_yaw)
-        fx, fy, fz = c * sx - s * sy, s * sx + c * sy, sz
+        f0 = (c * sx - s * sy, s * sx + c * sy, sz)
+        return _Frame(side, t, R, q1, (c1, s1, cm, sm), (m20, n21), f0)
+
+    def _solve(self, p_site: list, frame: _Frame) -> tuple[float, float, float, float, float]:
+        """The IK in scalar arithmetic (3x3 numpy products cost more than they compute).
+
+        Rotations written out: R_z(a) = [[c, -s, 0], [s, c, 0], [0, 0, 1]],
+        R_x(a) = [[1, 0, 0], [0, c, -s], [0, s, c]], R_y(a) = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
+        """
+        px, py, pz = p_site
+        side, (tx, ty, tz), R, q1, (c1, s1, cm, sm), (m20, n21), (fx, fy, fz) = frame
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+        lo, hi = self._ranges
+        sx, sy, sz = self._site[side]
+        hx, hy, hz = self._hip[side]
+        L1, L2 = self.L1, self.L2
+        d_min, d_max, L1L1, L2L2, L1L2x2 = self._two_link
         for it in range(2):
             ax, ay, az = px - fx - tx, py - fy - ty, pz - fz - tz  # ankle - torso (world)
             # ankle in the torso frame: R^T (ankle_w - torso_pos), minus the gimbal point
@@ -117,8 +140,8 @@ class LegIK:
             wx = vx
             wz = -math.hypot(vy, vz)
             d = math.hypot(wx, wz)
-            d = min(max(d, abs(L1 - L2) + 1e-4), L1 + L2 - 1e-5)
-            c4 = (d * d - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
+            d = min(max(d, d_min), d_max)
+            c4 = (d * d - L1L1 - L2L2) / L1L2x2
             q4 = math.acos(min(max(c4, -1.0), 1.0))
             alpha = math.atan2(-wx, -wz)
             beta = math.atan2(L2 * math.sin(q4), L1 + L2 * math.cos(q4))

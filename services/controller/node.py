@@ -27,7 +27,10 @@ class ControllerNode(Node):
         super().__init__(self.SERVICE, cfg, session=session)
         self.cfg: ControllerConfig = cfg
         self.cmd_pub = self.publisher(self.keys.motor_command, qos="control")
-        self.status_pub = self.publisher(self.keys.controller_status, qos="bulk")
+        # ControllerStatus at 1 kHz only while someone subscribes; its recording copy always.
+        self.status_pub = self.publisher(
+            self.keys.controller_status, qos="bulk", only_when_matched=True
+        )
         if self.lockstep:
             self.state_in = self.lockstep_input(self.keys.robot_state, RobotState)
         else:
@@ -96,7 +99,10 @@ class ControllerNode(Node):
         self.cmd_pub.put(cmd)
         dt = time.perf_counter() - t0
         self.record_tick(dt)
-        self.status_pub.put(status.replace(seq=self.status_pub.next_seq(), tick_compute_time=dt))
+        if self.status_pub.wanted(tick):
+            self.status_pub.put(
+                status.replace(seq=self.status_pub.next_seq(), tick_compute_time=dt)
+            )
         for kind, payload in events:
             self.event(kind, tick=tick, t=cmd.t, **payload)
         if self.core.faulted:

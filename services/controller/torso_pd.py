@@ -18,6 +18,12 @@ class TorsoPD:
     max_pos_error: float = 0.15
     max_rot_error: float = 0.5
 
+    def __post_init__(self) -> None:
+        # the gains as floats once: the wrench is scalar arithmetic on six axes
+        self._kp = np.asarray(self.kp, dtype=float).tolist()
+        self._kd = np.asarray(self.kd, dtype=float).tolist()
+        self._weight = self.mass * self.g
+
     def wrench(
         self,
         p: np.ndarray,
@@ -37,7 +43,7 @@ class TorsoPD:
         torque is expressed in the world frame like the QP's wrench map).
         """
         lim_p, lim_r = self.max_pos_error, self.max_rot_error
-        kp, kd = self.kp.tolist(), self.kd.tolist()
+        kp, kd = self._kp, self._kd
         p, v, rpy, w = p.tolist(), v.tolist(), rpy.tolist(), omega_world.tolist()
         p_d, v_d, rpy_d = p_d.tolist(), v_d.tolist(), rpy_d.tolist()
         out = [0.0] * 6
@@ -49,7 +55,8 @@ class TorsoPD:
                 e_r = (e_r + math.pi) % (2.0 * math.pi) - math.pi  # yaw wraps
             e_r = min(max(e_r, -lim_r), lim_r)
             out[3 + i] = kp[3 + i] * e_r - kd[3 + i] * w[i]
-        out[0] += self.ff_gain * float(force_ff[0])
-        out[1] += self.ff_gain * float(force_ff[1])
-        out[2] += self.mass * self.g
+        ff_x, ff_y = force_ff.tolist()
+        out[0] += self.ff_gain * ff_x
+        out[1] += self.ff_gain * ff_y
+        out[2] += self._weight
         return np.array(out)

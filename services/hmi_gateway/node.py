@@ -32,7 +32,7 @@ class HmiGatewayNode(Node):
             self.haptic_in = self.lockstep_input(self.keys.haptic, HapticCommand)
         else:
             self.haptic_in = self.latest_input(self.keys.haptic, HapticCommand)
-        # Staleness of the robot only needs ~ms resolution: its 200 Hz recording copy does,
+        # Staleness of the robot only needs ~ms resolution: its 100 Hz recording copy does,
         # and spares the sim one more 1 kHz link.
         every = cfg.record.every
         robot_key = self.keys.rec(self.keys.robot_state) if every else self.keys.robot_state
