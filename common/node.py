@@ -789,6 +789,7 @@ class Node:
 
         signal.signal(signal.SIGTERM, on_signal)
         signal.signal(signal.SIGINT, on_signal)
+        stop_with_parent()  # after the handler: the launcher's death is a clean stop
         try:
             node = cls(cfg)  # type: ignore[call-arg]
         except Exception as exc:
@@ -821,6 +822,29 @@ def pin_cpus(cpus: Sequence[int], who: str) -> None:
                     who, list(cpus), sorted(allowed))  # fmt: skip
         return
     os.sched_setaffinity(0, usable)
+
+
+PARENT_PID_ENV = "TL_PARENT_PID"  # set by the launcher for the processes of one run
+
+
+def stop_with_parent() -> None:
+    """SIGTERM this process when the launcher that started it dies, even by SIGKILL.
+
+    Only when the launcher asked (``TL_PARENT_PID``): `telelocomotion up` leaves a stack
+    running on purpose. Linux only (PR_SET_PDEATHSIG); elsewhere nothing happens.
+    """
+    want = os.environ.get(PARENT_PID_ENV)
+    if not want or not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0) != 0:
+        log.warning("PR_SET_PDEATHSIG failed (errno %d)", ctypes.get_errno())
+        return
+    if str(os.getppid()) != want:  # the launcher died before the request was made
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 _PM_QOS_FDS: list[int] = []  # held open for the life of the process: closing ends the request

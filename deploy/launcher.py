@@ -68,6 +68,9 @@ class Stack:
     env: Mapping[str, str]
     log_dir: Path
     procs: dict[str, Proc] = field(default_factory=dict)
+    # The services stop (SIGTERM) when this process dies, even by SIGKILL; `up` leaves
+    # its stack running on purpose and turns this off.
+    bound_to_launcher: bool = True
 
     def start(self, spec: ServiceSpec) -> Proc:
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -77,6 +80,10 @@ class Stack:
         env.update(spec.environment)
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
         env.setdefault("PYTHONUNBUFFERED", "1")
+        if self.bound_to_launcher:
+            from common.node import PARENT_PID_ENV
+
+            env[PARENT_PID_ENV] = str(os.getpid())
         popen = subprocess.Popen(
             list(spec.argv),
             cwd=ROOT,
@@ -397,7 +404,7 @@ def up_main(args: argparse.Namespace) -> int:
         "TL_WAIT_FOR_START": "false",
     }
     specs = load_compose(env, profiles={"pilot"} if args.pilot else set())
-    stack = Stack(env, Path(args.out) / "logs")
+    stack = Stack(env, Path(args.out) / "logs", bound_to_launcher=False)
     pids = {}
     for spec in specs:
         proc = stack.start(spec)

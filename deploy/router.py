@@ -21,11 +21,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     from common.config import ConfigError, ServiceConfig, load
-    from common.node import open_router
+    from common.node import open_router, stop_with_parent
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
+    stop_with_parent()
     listen = args.listen or [DEFAULT_LISTEN]
     try:
         # The transport settings must match the peers': TELE_ZENOH__LOWLATENCY as theirs.

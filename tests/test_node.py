@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -413,3 +414,43 @@ def test_one_thread_zenoh_runtime(tmp_path) -> None:
     pools = {name.split("-")[0] for name in out if "-" in name}
     assert "app" in pools, out
     assert not pools & {"rx", "tx", "acc", "net"}, out
+
+
+_LAUNCHER = """
+import sys, time
+from pathlib import Path
+from deploy.compose import ServiceSpec
+from deploy.launcher import Stack
+stack = Stack({}, Path(sys.argv[2]), bound_to_launcher=sys.argv[3] == "1")
+spec = ServiceSpec("echo", (sys.executable, "-m", "tests.node_proc", "--connect", sys.argv[1]))
+print(stack.start(spec).popen.pid, flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.mark.parametrize("bound", [True, False])
+def test_services_stop_when_the_launcher_is_killed(make_cfg, router_endpoint, tmp_path, bound):
+    """A launcher killed with SIGKILL leaves no service behind (a clean SIGTERM stop), unless
+    it is `up`, whose stack outlives it on purpose."""
+    watcher = Plain("watcher", make_cfg(ServiceConfig))
+    watch = LivelinessWatch(watcher.session, watcher.keys)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    launcher = subprocess.Popen(
+        [sys.executable, "-c", _LAUNCHER, router_endpoint, str(tmp_path), "1" if bound else "0"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    pid = int(launcher.stdout.readline())
+    try:
+        assert wait_until(lambda: "echo" in watch.update(), timeout=10.0)
+        launcher.kill()
+        launcher.wait(5.0)
+        gone = wait_until(lambda: "echo" not in watch.update(), timeout=5.0)
+        assert gone == bound
+        if bound:
+            log = (tmp_path / "echo.log").read_text()
+            assert "Traceback" not in log, log
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+        watch.undeclare()
+        watcher.close()
