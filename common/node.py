@@ -190,26 +190,27 @@ class Publisher:
         self._seq += 1
         return self._seq
 
+    def _copy_due(self, tick: int) -> bool:
+        """Whether the recording copy takes this message (by tick; tick-less: by count)."""
+        return self._rec is not None and (tick if tick >= 0 else self._calls + 1) % self._every == 0
+
     def wanted(self, tick: int) -> bool:
         """Whether ``put`` of a message of ``tick`` would send anything."""
-        return self.matched or (
-            self._rec is not None and (tick if tick >= 0 else self._calls + 1) % self._every == 0
-        )
+        return self.matched or self._copy_due(tick)
 
     def put(self, msg: Message) -> None:
+        copy = self._copy_due(msg.tick)
         self._calls += 1
-        n = msg.tick if msg.tick >= 0 else self._calls
-        rec = self._rec is not None and n % self._every == 0
-        if not (self.matched or rec):
+        matched = self.matched
+        if not matched:
             self.skipped += 1
-            return
+            if not copy:
+                return
         payload = msg.to_bytes()
-        if self.matched:
+        if matched:
             self._pub.put(payload)
             self.sent += 1
-        else:
-            self.skipped += 1
-        if rec:
+        if copy:
             self._rec.put(payload)
 
     def put_bytes(self, payload: bytes) -> None:

@@ -172,18 +172,7 @@ def _edge_values(rng: np.random.Generator, limit: float, dtype: type) -> float:
 
 
 def _tele_sample(values: np.ndarray, time: float) -> w.HmiSample:
-    return w.HmiSample(
-        time=time,
-        seq=1,
-        com_pos=values[0:2],
-        com_vel=values[2:4],
-        cop=values[4:6],
-        torso_rpy=values[6:9],
-        foot_pos=values[9:15].reshape(2, 3),
-        foot_vel=values[15:21].reshape(2, 3),
-        wrench=values[21:27],
-        values=values,
-    )
+    return w.HmiSample.from_values(time, 1, values)
 
 
 @pytest.mark.parametrize(
