@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -18,6 +20,8 @@ from common.messages import RobotState
 from common.node import LivelinessWatch, Node, open_router
 
 ROOT = Path(__file__).resolve().parents[1]
+LOST_AFTER_S = 1.0  # raw hop: a reply later than this counts as lost
+STACK_RT_PRIORITY = 1  # timing.rt_priority of every service in deploy/compose.yaml
 
 
 def _free_port() -> int:
@@ -75,24 +79,27 @@ def run() -> list[Row]:
         echo.terminate()
         echo.wait(5)
         router.close()
-    # The stack puts its 1 kHz pair (sim, controller) on one CPU; the other placements show
-    # what a wake-up across CPUs costs on this VM.
-    for placement, ping_cpus, echo_cpus in (
-        ("both on one CPU", "[0]", "[0]"),
-        ("on two CPUs", "[0]", "[1]"),
-        ("unpinned", "[]", "[]"),
+    # The stack puts its 1 kHz pair (sim, controller) on one CPU and runs every service at
+    # SCHED_FIFO 1 (compose.yaml); the other placements show what a wake-up across CPUs
+    # costs on this VM, the last row what the kernel's normal policy gives.
+    for placement, ping_cpus, echo_cpus, rt in (
+        ("both on one CPU", "[0]", "[0]", STACK_RT_PRIORITY),
+        ("on two CPUs", "[0]", "[1]", STACK_RT_PRIORITY),
+        ("unpinned", "[]", "[]", STACK_RT_PRIORITY),
+        ("both on one CPU, normal scheduling", "[0]", "[0]", 0),
     ):
-        rows.append(_node_hop(env, placement, ping_cpus, echo_cpus))
+        rows.append(_node_hop(env, placement, ping_cpus, echo_cpus, rt))
     for lowlatency in (False, True):
         rows.append(_raw_hop(env, lowlatency))
     return rows
 
 
-def _node_hop(env: dict, placement: str, ping_cpus: str, echo_cpus: str) -> Row:
+def _node_hop(env: dict, placement: str, ping_cpus: str, echo_cpus: str, rt: int) -> Row:
     """RobotState ping-pong between two Node processes (codec and Node included)."""
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     router = open_router([endpoint])
-    common = ["--connect", endpoint, "--listen", "tcp/127.0.0.1:0"]
+    common = ["--connect", endpoint, "--listen", "tcp/127.0.0.1:0",
+              "--set", f"timing.rt_priority={rt}"]  # fmt: skip
     echo = subprocess.Popen(
         [sys.executable, "-m", "bench.echo", *common, "--set", f"timing.cpus={echo_cpus}"],
         cwd=ROOT, env=env,
@@ -115,7 +122,7 @@ def _node_hop(env: dict, placement: str, ping_cpus: str, echo_cpus: str) -> Row:
         [r / 2 for r in rtts[100:]],
         target="<= 100 us p50",
         note=f"Node + codec, peer-to-peer via router discovery; cpus ping {ping_cpus} "
-        f"echo {echo_cpus}",
+        f"echo {echo_cpus}; rt_priority {rt}",
     )
 
 
@@ -145,20 +152,56 @@ def _raw_hop(env: dict, lowlatency: bool) -> Row:
                 break
         while sub.try_recv() is not None:
             pass
-        rtts = []
-        for _ in range(3000):
-            t0 = time.perf_counter_ns()
-            pub.put(payload)
-            sub.recv()
-            rtts.append((time.perf_counter_ns() - t0) / 1e3)
-            time.sleep(0.0002)
+        # A reply that never comes must not hang the bench (seen with lowlatency): a
+        # watchdog puts an empty, session-local sample on the pong key after LOST_AFTER_S.
+        waiting = [0.0]  # monotonic start of the current wait; 0 = not waiting
+        done = threading.Event()
+
+        def watchdog() -> None:
+            while not done.wait(0.05):
+                since = waiting[0]
+                if since and time.monotonic() - since > LOST_AFTER_S:
+                    waiting[0] = 0.0
+                    session.put("bench/raw/pong", b"",
+                                allowed_destination=zenoh.Locality.SESSION_LOCAL)  # fmt: skip
+
+        guard = threading.Thread(target=watchdog, daemon=True)
+        guard.start()
+        rtts, lost = [], 0
+        try:
+            for _ in range(3000):
+                t0 = time.perf_counter_ns()
+                waiting[0] = time.monotonic()
+                pub.put(payload)
+                got = sub.recv().payload.to_bytes()
+                waiting[0] = 0.0
+                if not got:
+                    lost += 1
+                    if lost >= 5:
+                        break
+                    while sub.try_recv() is not None:  # a late reply, if any
+                        pass
+                    continue
+                rtts.append((time.perf_counter_ns() - t0) / 1e3)
+                time.sleep(0.0002)
+        finally:
+            done.set()
+            guard.join()
         pub.put(b"stop")
         sub.undeclare()
         pub.undeclare()
     finally:
         session.close()
-        echo.wait(5)
+        try:
+            echo.wait(5)
+        except subprocess.TimeoutExpired:
+            echo.kill()
+            echo.wait()
         router.close()
     name = "zenoh transport hop, raw zenoh-python (RTT/2)" + (", lowlatency" if lowlatency else "")
-    return row(name, [r / 2 for r in rtts[100:]], target="<= 100 us p50",
-               note="no Node, no codec: the transport alone")  # fmt: skip
+    note = "no Node, no codec: the transport alone"
+    if lost:
+        note += f"; {lost} replies lost (none within {LOST_AFTER_S:.0f} s)"
+        note += ", stopped there" if lost >= 5 else ""
+    return row(name, [r / 2 for r in rtts[100:]] or [math.nan], target="<= 100 us p50",
+               note=note)  # fmt: skip

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +63,21 @@ def _latencies(mcap: Path) -> list[Row]:
     return rows
 
 
+RTF_RUNS = 3
+
+
+def _host_speed_ms() -> float:
+    """Best of 5 of a fixed pure-Python loop (ms): how fast this host is right now."""
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        acc: dict[int, int] = {}
+        for i in range(100_000):
+            acc[i % 1000] = acc.get(i % 1000, 0) + i
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e3
+
+
 def run() -> list[Row]:
     rows: list[Row] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -72,13 +89,24 @@ def run() -> list[Row]:
             rows.extend(_latencies(out / "session.mcap"))
         finally:
             del os.environ["TELE_RECORD__EVERY"]
-        out = Path(tmp) / "lockstep"
-        m = _run("step-in-place", "lockstep", out)
+        # This VM's speed drifts by +-20 % within minutes (a fixed CPU-bound loop does too),
+        # so one run says little: several, each with the host's speed measured just before.
+        runs = []
+        for i in range(RTF_RUNS):
+            host_ms = _host_speed_ms()
+            out = Path(tmp) / f"lockstep{i}"
+            m = _run("step-in-place", "lockstep", out)
+            runs.append((m["rtf"], host_ms, m))
+        rtfs = [r for r, _, _ in runs]
         rows.append({
             "name": "full stack lockstep real-time factor (step-in-place)",
-            "p50": m["rtf"], "p99": m["rtf"], "unit": "x", "n": 1, "target": ">= 1.0",
-            "note": f"{m['sim_time_s']:.1f} s sim in {m['wall_time_s']:.1f} s wall",
+            "p50": float(np.median(rtfs)), "p99": min(rtfs), "unit": "x", "n": len(rtfs),
+            "target": ">= 1.0",
+            "note": "median of runs; p99 column = the lowest run. Runs (rtf @ host loop ms): "
+            + ", ".join(f"{r:.2f} @ {h:.0f}" for r, h, _ in runs)
+            + f"; each {runs[0][2]['sim_time_s']:.1f} s sim",
         })  # fmt: skip
+        m = sorted(runs, key=lambda r: r[0])[len(runs) // 2][2]  # the median run's metrics
         if m.get("controller_tick_ms"):
             rows.append({"name": "controller tick inside the full stack",
                          "p50": 1e3 * m["controller_tick_ms"]["p50"],

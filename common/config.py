@@ -87,6 +87,12 @@ class TimingConfig:
     # from the other side's CPU finds it running. -1 leaves the machine's setting alone.
     # Needs write access to /dev/cpu_dma_latency (root); without it, a log line and no change.
     cpu_dma_latency_us: int = 0
+    # Scheduling policy of every thread of the process: 0 = the kernel's normal policy;
+    # 1..99 = SCHED_FIFO at that priority. With one priority for the whole stack, no thread
+    # of it preempts another when a message wakes it: each finishes its burst first, on warm
+    # caches (docs/architecture.md, "Scheduling"). Needs CAP_SYS_NICE (root) or an
+    # RLIMIT_RTPRIO that allows it; without, a log line and the normal policy.
+    rt_priority: int = 0
 
 
 @dataclass

@@ -777,8 +777,10 @@ class Node:
         except config_mod.ConfigError as exc:
             print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
             return 2
-        pin_cpus(cfg.timing.cpus, cls.SERVICE)  # before any thread exists: all inherit it
+        # Before any thread exists, so that all (Zenoh's too) inherit placement and policy.
+        pin_cpus(cfg.timing.cpus, cls.SERVICE)
         try:
+            set_rt_priority(cfg.timing.rt_priority, cls.SERVICE)
             hold_cpu_dma_latency(cfg.timing.cpu_dma_latency_us, cls.SERVICE)
         except ValueError as exc:
             print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
@@ -849,6 +851,26 @@ def stop_with_parent() -> None:
 
 
 _PM_QOS_FDS: list[int] = []  # held open for the life of the process: closing ends the request
+
+
+def set_rt_priority(priority: int, who: str) -> bool:
+    """SCHED_FIFO at ``priority`` for the calling thread and the threads it creates later.
+
+    Returns whether it was set; 0 keeps the normal policy.
+    """
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= 99:
+        raise ValueError(
+            f"timing.rt_priority = {priority!r}: allowed values: 0 (normal scheduling) "
+            "or 1..99 (SCHED_FIFO at that priority)"
+        )
+    if priority == 0:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        log.info("%s: timing.rt_priority not applied (%s)", who, getattr(exc, "strerror", exc))
+        return False
+    return True
 
 
 def hold_cpu_dma_latency(us: int, who: str, path: str = "/dev/cpu_dma_latency") -> bool:

@@ -2,7 +2,9 @@
 # reads this same file and runs each `command:` as a local process, so the file is
 # exercised on machines without Docker. ${VAR:-default} is interpolated as Compose does.
 # CPU placement: the robot side (sim, controller) on TL_CPUS_ROBOT, the human side
-# (reference, gateway, pilot) on TL_CPUS_HUMAN; "[]" leaves a side to the OS.
+# (reference, gateway, pilot) and the recorder on TL_CPUS_HUMAN; "[]" leaves a side to the OS.
+# Scheduling: every service runs SCHED_FIFO at TL_RT_PRIORITY (one priority for all, so
+# that none preempts another; 0 = the normal policy). Containers need SYS_NICE for it.
 #
 #   docker compose -f deploy/compose.yaml --profile pilot up      # whole stack, virtual pilot
 #   docker compose -f deploy/compose.yaml up                      # with a real cRIO
@@ -16,6 +18,7 @@ x-service: &service
   network_mode: host
   restart: "no"
   stop_grace_period: 5s
+  cap_add: [SYS_NICE]
   environment:
     OMP_NUM_THREADS: "1"
 
@@ -31,6 +34,8 @@ services:
     command: >-
       python -m services.recorder --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.rt_priority=${TL_RT_PRIORITY:-1}
+      --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
       --set recorder.path="${TL_OUT:-runs/latest}/session.mcap"
 
   sim:
@@ -39,6 +44,7 @@ services:
     command: >-
       python -m services.sim --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.rt_priority=${TL_RT_PRIORITY:-1}
       --set timing.cpus=${TL_CPUS_ROBOT:-[0]}
       --set timing.wait_for_start=${TL_WAIT_FOR_START:-false}
 
@@ -48,6 +54,7 @@ services:
     command: >-
       python -m services.controller --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.rt_priority=${TL_RT_PRIORITY:-1}
       --set timing.cpus=${TL_CPUS_ROBOT:-[0]}
 
   reference:
@@ -56,6 +63,7 @@ services:
     command: >-
       python -m services.reference --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.rt_priority=${TL_RT_PRIORITY:-1}
       --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
 
   hmi_gateway:
@@ -64,6 +72,7 @@ services:
     command: >-
       python -m services.hmi_gateway --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.rt_priority=${TL_RT_PRIORITY:-1}
       --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
       --set udp.bind_port=${TL_HMI_PORT:-54003}
       --set udp.bind_host="${TL_HMI_BIND:-0.0.0.0}"
@@ -76,6 +85,7 @@ services:
     command: >-
       python -m services.pilot --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
+      --set timing.rt_priority=${TL_RT_PRIORITY:-1}
       --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
       --set pilot.scenario="${TL_SCENARIO:-velocity-tracking}"
       --set udp.gateway_port=${TL_HMI_PORT:-54003}

@@ -295,3 +295,17 @@ def test_non_finite_reference_is_ignored_and_never_reaches_the_motors():
     assert np.isfinite(cmd.torque).all()
     assert cmd.mode == ControlMode.TORQUE and status.state == "stand"  # stands instead
     assert any(k == "fault" and "reference" in p["reason"] for k, p in events)
+
+
+def test_step_without_status_gives_the_same_command():
+    """``with_status=False`` (the node when nobody reads ControllerStatus) changes nothing else."""
+    cfg = load(ControllerConfig, env={})
+    sim = SimCore(load(SimConfig, env={}))
+    a, b = ControllerCore(cfg), ControllerCore(cfg)
+    for k in range(300):
+        st = sim.state()
+        cmd_a, status_a, _ = a.step(st, None, k)
+        cmd_b, status_b, _ = b.step(st, None, k, with_status=False)
+        assert status_a is not None and status_b is None
+        assert np.array_equal(cmd_a.torque, cmd_b.torque)
+        sim.step(cmd_a)

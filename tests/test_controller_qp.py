@@ -167,6 +167,25 @@ def test_infeasible_data_is_reported_not_raised():
     assert not res.ok
 
 
+def test_pyramid_alone_keeps_f_z_non_negative_even_when_pulling_pays(solvers, kin):
+    """The native QP has no f_z >= 0 rows (the pyramid implies them): a wrench that only a
+    pull could give must still get no pull, as the CVXPY oracle with explicit rows."""
+    native, oracle = solvers
+    rng = np.random.default_rng(3)
+    prob = _random_instance(rng, kin, load_robot(), SCHEDULES[0])
+    prob.wrench_desired = np.array([0.0, 0.0, -200.0, 0.0, 0.0, 0.0])  # "pull me down"
+    prob.f0 = np.zeros(N_VARS)
+    a, b = native.solve(prob), oracle.solve(prob)
+    assert a.ok and b.ok
+    _check_constraints(prob, a.f, KW["mu"])
+    assert np.linalg.norm(a.f - b.f) < 1e-4
+
+
+def test_mu_must_be_positive():
+    with pytest.raises(ValueError, match=r"qp\.mu"):
+        NativeForceQP(**{**KW, "mu": 0.0})
+
+
 def test_config_selects_the_solver():
     assert isinstance(make_qp("clarabel", **KW), NativeForceQP)
     assert isinstance(make_qp("cvxpy", **KW), CvxpyForceQP)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import resource
+import shutil
 import signal
 import subprocess
 import sys
@@ -151,10 +153,10 @@ def test_control_queryable(make_cfg) -> None:
         client.close()
 
 
-def _spawn(endpoint: str, *extra: str) -> subprocess.Popen:
+def _spawn(endpoint: str, *extra: str, prefix: tuple[str, ...] = ()) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen(
-        [sys.executable, "-m", "tests.node_proc", "--connect", endpoint, *extra],
+        [*prefix, sys.executable, "-m", "tests.node_proc", "--connect", endpoint, *extra],
         cwd=ROOT,
         env=env,
         stdout=subprocess.PIPE,
@@ -162,12 +164,25 @@ def _spawn(endpoint: str, *extra: str) -> subprocess.Popen:
     )
 
 
-def test_subprocess_node_exits_cleanly_on_sigterm(make_cfg, router_endpoint) -> None:
+@contextlib.contextmanager
+def _watched_echo(make_cfg, endpoint: str, *extra: str, prefix: tuple[str, ...] = ()):
+    """A subprocess echo node that is alive, and a liveliness watch on it; killed at exit."""
     watcher = Plain("watcher", make_cfg(ServiceConfig))
     watch = LivelinessWatch(watcher.session, watcher.keys)
-    proc = _spawn(router_endpoint)
+    proc = _spawn(endpoint, *extra, prefix=prefix)
     try:
         assert wait_until(lambda: "echo" in watch.update(), timeout=10.0), proc.stderr
+        yield proc, watch
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        watch.undeclare()
+        watcher.close()
+
+
+def test_subprocess_node_exits_cleanly_on_sigterm(make_cfg, router_endpoint) -> None:
+    with _watched_echo(make_cfg, router_endpoint) as (proc, watch):
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         code = proc.wait(timeout=5.0)
@@ -175,29 +190,14 @@ def test_subprocess_node_exits_cleanly_on_sigterm(make_cfg, router_endpoint) -> 
         assert code == 0, proc.stderr.read().decode()
         assert elapsed < 2.0, f"took {elapsed:.2f} s to exit"
         assert wait_until(lambda: "echo" not in watch.update(), timeout=2.0)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        watch.undeclare()
-        watcher.close()
 
 
 def test_killed_node_liveliness_disappears_within_1s(make_cfg, router_endpoint) -> None:
-    watcher = Plain("watcher", make_cfg(ServiceConfig))
-    watch = LivelinessWatch(watcher.session, watcher.keys)
-    proc = _spawn(router_endpoint)
-    try:
-        assert wait_until(lambda: "echo" in watch.update(), timeout=10.0)
+    with _watched_echo(make_cfg, router_endpoint) as (proc, watch):
         proc.kill()
         t0 = time.monotonic()
         assert wait_until(lambda: "echo" not in watch.update(), timeout=1.0, period=0.005)
         print(f"token gone {1e3 * (time.monotonic() - t0):.1f} ms after SIGKILL")
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait()
-        watch.undeclare()
-        watcher.close()
 
 
 def test_in_process_node_leaves_no_thread(make_cfg) -> None:
@@ -454,3 +454,63 @@ def test_services_stop_when_the_launcher_is_killed(make_cfg, router_endpoint, tm
             os.kill(pid, signal.SIGKILL)
         watch.undeclare()
         watcher.close()
+
+
+def _thread_policies(pid: int) -> list[tuple[str, int, int]]:
+    """(name, scheduling policy, RT priority) of each thread of ``pid`` (from /proc)."""
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{tid}/stat") as f:
+            stat = f.read()
+        fields = stat[stat.rindex(")") + 2 :].split()  # fields 3.. of proc(5)
+        out.append((stat[stat.index("(") + 1 : stat.rindex(")")], int(fields[38]), int(fields[37])))
+    return out
+
+
+def _may_use_sched_fifo() -> bool:
+    code = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    probe = subprocess.run([sys.executable, "-c", code], capture_output=True)
+    return probe.returncode == 0
+
+
+# Without CAP_SYS_NICE (and RLIMIT_RTPRIO 0), as an ordinary user runs it: setpriv drops the
+# capability from the child's bounding set where this test runs as root.
+_NO_SYS_NICE = ("setpriv", "--bounding-set=-sys_nice")
+
+
+@pytest.mark.parametrize("capability", ["as_is", "without_sys_nice"])
+def test_rt_priority_puts_every_thread_of_a_service_on_sched_fifo(
+    make_cfg, router_endpoint, capability: str
+) -> None:
+    prefix: tuple[str, ...] = ()
+    allowed = _may_use_sched_fifo()
+    if capability == "without_sys_nice":
+        if shutil.which("setpriv") is None or os.geteuid() != 0:
+            pytest.skip("needs root and setpriv to drop CAP_SYS_NICE (as_is covers the rest)")
+        if resource.getrlimit(resource.RLIMIT_RTPRIO)[0] > 0:
+            pytest.skip("RLIMIT_RTPRIO allows SCHED_FIFO without the capability here")
+        prefix, allowed = _NO_SYS_NICE, False
+    with _watched_echo(make_cfg, router_endpoint, "--set", "timing.rt_priority=1",
+                       prefix=prefix) as (proc, _watch):  # fmt: skip
+        threads = _thread_policies(proc.pid)
+        assert len(threads) >= 3, threads  # main, loop, service thread, and Zenoh's
+        if allowed:
+            assert all(p == os.SCHED_FIFO and prio == 1 for _, p, prio in threads), threads
+            assert any(name.startswith("app-") for name, _, _ in threads), threads  # Zenoh's
+        else:  # no CAP_SYS_NICE: the normal policy, and the service runs all the same
+            assert all(p == os.SCHED_OTHER for _, p, _ in threads), threads
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5.0) == 0
+        if not allowed:
+            assert b"timing.rt_priority not applied" in proc.stderr.read()
+
+
+@pytest.mark.parametrize("value", ["100", "-1"])
+def test_bad_rt_priority_is_a_config_error(router_endpoint, value: str) -> None:
+    from common.node import set_rt_priority
+
+    with pytest.raises(ValueError, match=r"timing\.rt_priority .*allowed values: 0 .* 1\.\.99"):
+        set_rt_priority(int(value), "test")
+    proc = _spawn(router_endpoint, "--set", f"timing.rt_priority={value}")
+    assert proc.wait(timeout=10.0) == 2
+    assert b"timing.rt_priority" in proc.stderr.read()

@@ -163,9 +163,18 @@ class ControllerCore:
 
     # ------------------------------------------------------------------------------
     def step(
-        self, robot: RobotState, ref: Reference | None, tick: int, seq: int = 0
-    ) -> tuple[MotorCommand, ControllerStatus, list[tuple[str, dict]]]:
-        """One control tick. Never raises on bad numbers: they give the safe command."""
+        self,
+        robot: RobotState,
+        ref: Reference | None,
+        tick: int,
+        seq: int = 0,
+        with_status: bool = True,
+    ) -> tuple[MotorCommand, ControllerStatus | None, list[tuple[str, dict]]]:
+        """One control tick. Never raises on bad numbers: they give the safe command.
+
+        ``with_status=False``: no ControllerStatus (None) on a normal tick, for a caller
+        that would not send it; the safe command always comes with one.
+        """
         self.n_ticks += 1
         events: list[tuple[str, dict]] = []
         t = tick * self.dt
@@ -302,6 +311,8 @@ class ControllerCore:
         cmd = MotorCommand(
             seq=seq, tick=tick, t=t, torque=tau_m, state_tick=robot.tick, mode=ControlMode.TORQUE
         )
+        if not with_status:
+            return cmd, None, events
         status = ControllerStatus(
             seq=seq,
             tick=tick,

@@ -10,6 +10,9 @@ point, in CONTACT_POINTS order (left toe, left heel, right toe, right heel).
                                      friction rows force f_x = f_y = 0 as well (a point
                                      being unloaded or loaded gets a ramped f_ub)
 
+``NativeForceQP`` states f_z >= 0 through the pyramid: the two f_x rows add up to
+-2 mu f_z <= 0, so explicit f_z >= 0 rows (mu > 0) would only make the solve ~13 % longer.
+
 G is the 6x12 wrench map of Eq. 12 ([I; hat(r_i)] per point, r_i from the CoM to the point).
 The paper writes the motor map as J_MJ^T J_JT^T R_BW f with a body-frame Jacobian; with the
 world-frame contact Jacobian J = R J_body this is the same product, J_body^T R^T f = J^T f.
@@ -140,9 +143,11 @@ def _constraint_rows(mu: float) -> tuple[np.ndarray, int, int, int]:
     """Dense A template of the inequality system A f <= b (motor rows filled per tick).
 
     Rows: 0..9 +T f <= lim, 10..19 -T f <= lim, then per point 4 friction rows, then per
-    point -f_z <= 0 and f_z <= f_ub.
+    point f_z <= f_ub (f_z >= 0 follows from the friction rows: see the module docstring).
     """
-    n_rows = 2 * N_MOTORS + 4 * N_POINTS + 2 * N_POINTS
+    if not mu > 0.0:
+        raise ValueError(f"qp.mu must be > 0 (the friction pyramid bounds f_z >= 0), got {mu}")
+    n_rows = 2 * N_MOTORS + 4 * N_POINTS + N_POINTS
     A = np.zeros((n_rows, N_VARS))
     fr0 = 2 * N_MOTORS
     for i in range(N_POINTS):
@@ -154,8 +159,7 @@ def _constraint_rows(mu: float) -> tuple[np.ndarray, int, int, int]:
         A[r + 3, c + 1], A[r + 3, c + 2] = -1.0, -mu
     fz0 = fr0 + 4 * N_POINTS
     for i in range(N_POINTS):
-        A[fz0 + 2 * i, 3 * i + 2] = -1.0
-        A[fz0 + 2 * i + 1, 3 * i + 2] = 1.0
+        A[fz0 + i, 3 * i + 2] = 1.0
     return A, n_rows, fr0, fz0
 
 
@@ -199,7 +203,10 @@ class NativeForceQP:
         # below has unit-norm rows and columns (mu <= 1), so the scaling would be the identity
         # and would only cost a rescale per update: off (same iterates, same solution).
         settings.equilibrate_enable = mu > 1.0
-        settings.iterative_refinement_max_iter = 4
+        # Refinement of each KKT solve: on 1800 recorded problems (stepping and walking) it
+        # moved no force by more than 3e-6 N, left every iteration count as it was, and took
+        # 18 % of the solve time. Off.
+        settings.iterative_refinement_enable = False
         self.settings = settings
         cones = [clarabel.NonnegativeConeT(self.n_rows)]
         # Build with a neutral feasible instance, then only update values.
@@ -208,7 +215,7 @@ class NativeForceQP:
         self._solver = clarabel.DefaultSolver(P_csc, self._q, A_csc, self._b, cones, settings)
         if not self._solver.is_data_update_allowed():
             raise RuntimeError("clarabel refuses in-place data updates with these settings")
-        # CSC data order as flat indices into the dense 12x12 H and 44x12 A
+        # CSC data order as flat indices into the dense 12x12 H and 40x12 A
         self._P_flat = self._P_rows * N_VARS + self._P_cols
         self._A_flat = self._A_rows * N_VARS + self._A_cols
         self._H = np.zeros((N_VARS, N_VARS))
@@ -238,10 +245,9 @@ class NativeForceQP:
         np.copyto(self._A_plus, T)
         np.negative(T, out=self._A_minus)
         self._A_data = self._A_full.take(self._A_flat)
-        # b in row order: +-T f <= lim, friction rows <= 0, then per point -f_z <= 0, f_z <= f_ub
+        # b in row order: +-T f <= lim, friction rows <= 0, then per point f_z <= f_ub
         lim = np.maximum(prob.motor_limit, 0.0).tolist()
-        u0, u1, u2, u3 = np.minimum(prob.fz_ub, self.fz_max).tolist()
-        b_data = lim + lim + self._b_friction + [0.0, u0, 0.0, u1, 0.0, u2, 0.0, u3]
+        b_data = lim + lim + self._b_friction + np.minimum(prob.fz_ub, self.fz_max).tolist()
         # lists: the binding reads a list much faster than a numpy array (same values)
         P_data, A_data = H.take(self._P_flat).tolist(), self._A_data.tolist()
         solver = self._solver

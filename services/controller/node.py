@@ -95,11 +95,14 @@ class ControllerNode(Node):
 
     def _control(self, state: RobotState, ref: Reference | None, tick: int) -> None:
         t0 = time.perf_counter()
-        cmd, status, events = self.core.step(state, ref, tick, seq=self.cmd_pub.next_seq())
+        want_status = self.status_pub.wanted(tick)
+        cmd, status, events = self.core.step(
+            state, ref, tick, seq=self.cmd_pub.next_seq(), with_status=want_status
+        )
         self.cmd_pub.put(cmd)
         dt = time.perf_counter() - t0
         self.record_tick(dt)
-        if self.status_pub.wanted(tick):
+        if want_status and status is not None:
             self.status_pub.put(
                 status.replace(seq=self.status_pub.next_seq(), tick_compute_time=dt)
             )
