@@ -79,8 +79,8 @@ def run() -> list[Row]:
         echo.terminate()
         echo.wait(5)
         router.close()
-    # The stack puts its 1 kHz pair (sim, controller) on one CPU and runs every service at
-    # SCHED_FIFO 1 (compose.yaml); the other placements show what a wake-up across CPUs
+    # The stack puts its 1 kHz pair (sim, controller) on one CPU and runs its services at
+    # one SCHED_FIFO priority (compose.yaml); the other placements show what a wake-up across CPUs
     # costs on this VM, the last row what the kernel's normal policy gives.
     for placement, ping_cpus, echo_cpus, rt in (
         ("both on one CPU", "[0]", "[0]", STACK_RT_PRIORITY),

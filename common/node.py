@@ -864,6 +864,10 @@ def set_rt_priority(priority: int, who: str) -> bool:
             "or 1..99 (SCHED_FIFO at that priority)"
         )
     if priority == 0:
+        # A process started by a real-time parent (the launcher) inherits its policy.
+        if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         return False
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
@@ -871,6 +875,18 @@ def set_rt_priority(priority: int, who: str) -> bool:
         log.info("%s: timing.rt_priority not applied (%s)", who, getattr(exc, "strerror", exc))
         return False
     return True
+
+
+@contextlib.contextmanager
+def rt_scheduling(priority: int, who: str):
+    """The calling thread (and what it starts) at ``priority`` inside; its policy after."""
+    before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    set_rt_priority(priority, who)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, before[0], os.sched_param(before[1]))
 
 
 def hold_cpu_dma_latency(us: int, who: str, path: str = "/dev/cpu_dma_latency") -> bool:

@@ -186,7 +186,42 @@ def run_stack(
     extra_env: Mapping[str, str] | None = None,
     death_grace_s: float = 7.0,  # > two lockstep timeouts: the fault chain settles
 ) -> RunResult:
-    """Run one scenario with the whole distributed stack; returns what happened."""
+    """Run one scenario with the whole distributed stack; returns what happened.
+
+    The launcher watches the run at the stack's SCHED_FIFO level (the recorder's in
+    compose.yaml): under the normal policy a stack that keeps both CPUs busy at SCHED_FIFO
+    starves it, and it would see the scenario's end, and stop the run, late in sim time.
+    """
+    from common.node import rt_scheduling
+
+    specs = load_compose(dict(extra_env or {}), profiles={"pilot"})
+    with rt_scheduling(_stack_priority(specs), "launcher"):
+        return _run_stack(scenario, mode, out, timeout=timeout, start_timeout=start_timeout,
+                          progress=progress, extra_env=extra_env,
+                          death_grace_s=death_grace_s)  # fmt: skip
+
+
+def _stack_priority(specs: Sequence[ServiceSpec]) -> int:
+    """The recorder's ``timing.rt_priority`` in compose.yaml (0 if it sets none)."""
+    for spec in specs:
+        if spec.name == "recorder":
+            for arg in spec.argv:
+                if arg.startswith("timing.rt_priority="):
+                    return int(arg.split("=", 1)[1])
+    return 0
+
+
+def _run_stack(
+    scenario: str,
+    mode: str,
+    out: Path,
+    timeout: float = 0.0,
+    start_timeout: float = 90.0,
+    progress: bool = True,
+    extra_env: Mapping[str, str] | None = None,
+    death_grace_s: float = 7.0,  # > two lockstep timeouts: the fault chain settles
+) -> RunResult:
+    """run_stack without the scheduling."""
     from common.config import ServiceConfig, ZenohConfig
     from common.messages import Event, Health, RobotState
     from common.node import LivelinessWatch, Node, control

@@ -18,6 +18,8 @@ from common.recording import MESSAGE_ENCODING, SCHEMA_ENCODING, json_schema
 from services.recorder.config import RecorderConfig
 from services.recorder.core import convert, subscriptions
 
+STOP_DRAIN_S = 1.0  # at most this long writing the backlog at stop (Node.main joins 1.5 s)
+
 
 class _FlushingFile:
     """A file that flushes after every write, so each finished MCAP chunk is on disk."""
@@ -116,7 +118,15 @@ class RecorderNode(Node):
         raise ValueError(f"unknown op {op!r}; allowed: status, flush")
 
     def on_stop(self) -> None:
-        self._write_pending()
+        # What is still on its way (a recorder behind a 1 kHz stack has a backlog in
+        # flight) is written too: drain until the inputs stay quiet, within Node.main's
+        # join time.
+        end = time.monotonic() + STOP_DRAIN_S
+        quiet = 0
+        while quiet < 2 and time.monotonic() < end:
+            quiet = quiet + 1 if self._write_pending() == 0 else 0
+            if quiet:
+                time.sleep(0.02)
         for sub in self.subs:
             sub.undeclare()
         self.writer.finish()
