@@ -176,6 +176,16 @@ class RunResult:
     cpu_s: dict[str, float] = field(default_factory=dict)
 
 
+def _stack_priority(specs: Sequence[ServiceSpec]) -> int:
+    """The recorder's ``timing.rt_priority`` in compose.yaml (0 if it sets none)."""
+    for spec in specs:
+        if spec.name == "recorder":
+            for arg in spec.argv:
+                if arg.startswith("timing.rt_priority="):
+                    return int(arg.split("=", 1)[1])
+    return 0
+
+
 def run_stack(
     scenario: str,
     mode: str,
@@ -192,39 +202,9 @@ def run_stack(
     compose.yaml): under the normal policy a stack that keeps both CPUs busy at SCHED_FIFO
     starves it, and it would see the scenario's end, and stop the run, late in sim time.
     """
-    from common.node import rt_scheduling
-
-    specs = load_compose(dict(extra_env or {}), profiles={"pilot"})
-    with rt_scheduling(_stack_priority(specs), "launcher"):
-        return _run_stack(scenario, mode, out, timeout=timeout, start_timeout=start_timeout,
-                          progress=progress, extra_env=extra_env,
-                          death_grace_s=death_grace_s)  # fmt: skip
-
-
-def _stack_priority(specs: Sequence[ServiceSpec]) -> int:
-    """The recorder's ``timing.rt_priority`` in compose.yaml (0 if it sets none)."""
-    for spec in specs:
-        if spec.name == "recorder":
-            for arg in spec.argv:
-                if arg.startswith("timing.rt_priority="):
-                    return int(arg.split("=", 1)[1])
-    return 0
-
-
-def _run_stack(
-    scenario: str,
-    mode: str,
-    out: Path,
-    timeout: float = 0.0,
-    start_timeout: float = 90.0,
-    progress: bool = True,
-    extra_env: Mapping[str, str] | None = None,
-    death_grace_s: float = 7.0,  # > two lockstep timeouts: the fault chain settles
-) -> RunResult:
-    """run_stack without the scheduling."""
     from common.config import ServiceConfig, ZenohConfig
     from common.messages import Event, Health, RobotState
-    from common.node import LivelinessWatch, Node, control
+    from common.node import LivelinessWatch, Node, control, rt_scheduling
 
     out.mkdir(parents=True, exist_ok=True)
     router_port = free_port()
@@ -242,6 +222,8 @@ def _run_stack(
         **(extra_env or {}),
     }
     specs = load_compose(env, profiles={"pilot"})
+    scheduling = rt_scheduling(_stack_priority(specs), "launcher")
+    scheduling.__enter__()  # left in the finally below, after the stack has stopped
     stack = Stack(env, out / "logs")
     stop = threading.Event()
     previous = {
@@ -348,6 +330,7 @@ def _run_stack(
             codes = stack.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        scheduling.__exit__(None, None, None)
     wall = time.monotonic() - t_start
     (out / "events.json").write_text(json.dumps(events, indent=1))
     bad_exit = {n: c for n, c in codes.items() if c != 0}

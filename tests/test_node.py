@@ -514,3 +514,17 @@ def test_bad_rt_priority_is_a_config_error(router_endpoint, value: str) -> None:
     proc = _spawn(router_endpoint, "--set", f"timing.rt_priority={value}")
     assert proc.wait(timeout=10.0) == 2
     assert b"timing.rt_priority" in proc.stderr.read()
+
+
+def test_rt_scheduling_is_restored_and_zero_resets_an_inherited_policy() -> None:
+    from common.node import rt_scheduling, set_rt_priority
+
+    if not _may_use_sched_fifo():
+        pytest.skip("SCHED_FIFO not permitted here (no CAP_SYS_NICE / RLIMIT_RTPRIO)")
+    before = os.sched_getscheduler(0)
+    with rt_scheduling(1, "test"):
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO
+        set_rt_priority(0, "test")  # what a service started by the launcher does with 0
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER
+        set_rt_priority(1, "test")
+    assert os.sched_getscheduler(0) == before
