@@ -18,10 +18,11 @@ from bench import Row, row, time_us
 from common.config import ServiceConfig, ZenohConfig
 from common.messages import RobotState
 from common.node import LivelinessWatch, Node, open_router
+from deploy.compose import load_compose
+from deploy.launcher import stack_priority
 
 ROOT = Path(__file__).resolve().parents[1]
 LOST_AFTER_S = 1.0  # raw hop: a reply later than this counts as lost
-STACK_RT_PRIORITY = 1  # timing.rt_priority of every service in deploy/compose.yaml
 
 
 def _free_port() -> int:
@@ -82,10 +83,11 @@ def run() -> list[Row]:
     # The stack puts its 1 kHz pair (sim, controller) on one CPU and runs its services at
     # one SCHED_FIFO priority (compose.yaml); the other placements show what a wake-up across CPUs
     # costs on this VM, the last row what the kernel's normal policy gives.
+    stack_rt = stack_priority(load_compose({}, profiles={"pilot"}))
     for placement, ping_cpus, echo_cpus, rt in (
-        ("both on one CPU", "[0]", "[0]", STACK_RT_PRIORITY),
-        ("on two CPUs", "[0]", "[1]", STACK_RT_PRIORITY),
-        ("unpinned", "[]", "[]", STACK_RT_PRIORITY),
+        ("both on one CPU", "[0]", "[0]", stack_rt),
+        ("on two CPUs", "[0]", "[1]", stack_rt),
+        ("unpinned", "[]", "[]", stack_rt),
         ("both on one CPU, normal scheduling", "[0]", "[0]", 0),
     ):
         rows.append(_node_hop(env, placement, ping_cpus, echo_cpus, rt))

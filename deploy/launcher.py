@@ -176,7 +176,7 @@ class RunResult:
     cpu_s: dict[str, float] = field(default_factory=dict)
 
 
-def _stack_priority(specs: Sequence[ServiceSpec]) -> int:
+def stack_priority(specs: Sequence[ServiceSpec]) -> int:
     """The recorder's ``timing.rt_priority`` in compose.yaml (0 if it sets none)."""
     for spec in specs:
         if spec.name == "recorder":
@@ -222,7 +222,7 @@ def run_stack(
         **(extra_env or {}),
     }
     specs = load_compose(env, profiles={"pilot"})
-    scheduling = rt_scheduling(_stack_priority(specs), "launcher")
+    scheduling = rt_scheduling(stack_priority(specs), "launcher")
     scheduling.__enter__()  # left in the finally below, after the stack has stopped
     stack = Stack(env, out / "logs")
     stop = threading.Event()
