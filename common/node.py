@@ -109,6 +109,8 @@ def open_router(
     return open_session(zc)
 
 
+LOOP_JOIN_S = 1.5  # s a stopped node's loop gets to return before the process leaves
+
 # QoS presets of DESIGN section 3.
 _QOS: dict[str, dict[str, Any]] = {
     "control": {
@@ -807,10 +809,16 @@ class Node:
         while thread.is_alive() and not stop.is_set():
             stop.wait(0.05)
         node.stop()
-        thread.join(1.5)
+        thread.join(LOOP_JOIN_S)
         if thread.is_alive():
-            print(f"{cls.SERVICE}: loop did not stop within 1.5 s", file=sys.stderr)
-            return 1
+            # The loop is stuck where stopping cannot reach it (a blocking put to a peer
+            # that never drains, a wedged library call). Interpreter shutdown would join it
+            # forever: leave now. The peers see the liveliness token go and fault.
+            print(f"{cls.SERVICE}: loop did not stop within {LOOP_JOIN_S} s; exiting",
+                  file=sys.stderr, flush=True)  # fmt: skip
+            with contextlib.suppress(Exception):
+                sys.stdout.flush()
+            os._exit(1)
         return node.exit_code
 
 

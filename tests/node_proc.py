@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import threading
 
 from common.config import ServiceConfig
 from common.messages import Event
@@ -15,10 +16,13 @@ class EchoNode(Node):
     def __init__(self, cfg: ServiceConfig, session=None) -> None:
         super().__init__(self.SERVICE, cfg, session=session)
         self.events_in = self.fifo_input(self.keys.events, Event)
+        self.wedged = False
 
     def loop(self) -> None:
         self.set_state("active")
         while not self.stopping.is_set():
+            if self.wedged:  # stands for a call that never returns (a put nobody drains)
+                threading.Event().wait()
             for ev in self.events_in.drain():
                 if ev.kind == "info" and ev.payload.get("ping"):
                     self.event("info", pong=ev.payload["ping"])
@@ -29,6 +33,9 @@ class EchoNode(Node):
         if op == "add":
             assert isinstance(args.get("a"), int), "add needs integer a and b"
             return {"sum": args["a"] + args["b"]}
+        if op == "wedge":
+            self.wedged = True
+            return {}
         return super().handle_control(op, args)
 
 

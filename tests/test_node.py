@@ -528,3 +528,25 @@ def test_rt_scheduling_is_restored_and_zero_resets_an_inherited_policy() -> None
         assert os.sched_getscheduler(0) == os.SCHED_OTHER
         set_rt_priority(1, "test")
     assert os.sched_getscheduler(0) == before
+
+
+def test_subprocess_node_with_a_wedged_loop_still_exits(make_cfg, router_endpoint) -> None:
+    """A loop stuck where `stopping` cannot reach it must not hold the process forever."""
+    from common.node import LOOP_JOIN_S
+
+    with _watched_echo(make_cfg, router_endpoint) as (proc, watch):
+        client = Plain("client", make_cfg(ServiceConfig))
+        try:
+            assert control(client.session, client.keys, "echo", "wedge")["ok"]
+        finally:
+            client.close()
+        time.sleep(0.1)  # the loop takes the request, then blocks
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=LOOP_JOIN_S + 3.0)
+        elapsed = time.monotonic() - t0
+        err = proc.stderr.read().decode()
+        assert code == 1, err
+        assert "did not stop" in err
+        assert LOOP_JOIN_S - 0.1 < elapsed < LOOP_JOIN_S + 2.0, elapsed
+        assert wait_until(lambda: "echo" not in watch.update(), timeout=2.0)
