@@ -44,6 +44,33 @@ def dsp_flow(x0: float, xd0: float, t: float) -> tuple[float, float]:
     return x0 + xd0 * t, xd0
 
 
+def dsp_hold_flow(
+    x0: float,
+    xd0: float,
+    x_rest: float,
+    cop_range: tuple[float, float],
+    omega: float,
+    dt: float,
+) -> tuple[float, float, float]:
+    """One tick of a DSP that outlasts its T_DSP: the LIP of Eq. 1 with the CoP as input.
+
+    The H-LIP's DSP (Eq. 3b, constant velocity) assumes the double support ends after
+    T_DSP; a pilot who lingers would coast the CoM out of its support. With both feet
+    down the CoP may sit anywhere between them, so it is chosen to bring the DCM
+    xi = x + xd/omega to ``x_rest`` (p = xi + (xi - x_rest): xi converges at rate omega)
+    and kept inside ``cop_range``; the CoM follows its DCM and comes to rest at x_rest
+    (which the caller keeps inside cop_range). A DCM already beyond the range (more speed
+    than the feet can stop) is held where it is (p = xi) rather than left to diverge: the
+    state comes to rest there. Returns (x, xd, xdd) after ``dt``, the CoP held over the
+    tick (Eq. 3a about p).
+    """
+    xi = x0 + xd0 / omega
+    lo, hi = min(min(cop_range), xi), max(max(cop_range), xi)
+    p = min(max(2.0 * xi - x_rest, lo), hi)
+    x, xd = ssp_flow(x0 - p, xd0, omega, dt)  # Eq. 1 about the CoP p
+    return p + x, xd, omega * omega * x
+
+
 def ssp_matrix(omega: float, t: float) -> np.ndarray:
     """e^{A_S t} with A_S = [[0, 1], [omega^2, 0]] (the SSP flow as a matrix)."""  # Eq. 3a
     ch = math.cosh(omega * t)

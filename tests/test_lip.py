@@ -239,3 +239,27 @@ def test_eq17_swing_and_its_threshold_crossings():
     assert 0 < t_up < t_ssp / 2 < t_down < t_ssp
     ssp, dsp = lip.detected_gait(t_ssp, 0.075, z_cl, 0.007, 0.004)
     assert ssp == pytest.approx(t_down - t_up) and ssp + dsp == pytest.approx(0.325)
+
+
+def _hold(x, xd, x_rest, cop, omega, seconds, dt=1e-3):
+    cops = []
+    for _ in range(round(seconds / dt)):
+        xi = x + xd / omega
+        x, xd, xdd = lip.dsp_hold_flow(x, xd, x_rest, cop, omega, dt)
+        cops.append(x - xdd / omega**2)  # the CoP of the tick (Eq. 1: xdd = w^2 (x - p))
+        assert min(min(cop), xi) - 1e-9 <= cops[-1] <= max(max(cop), xi) + 1e-9
+    return x, xd
+
+
+def test_dsp_hold_brings_a_moving_com_to_rest_on_the_feet():
+    omega = lip.lip_omega(9.81, 0.58)
+    # the robot's lateral CoM crossing its support at 0.3 m/s, feet at -0.1 and +0.15
+    x, xd = _hold(-0.05, 0.3, 0.1, (-0.1, 0.15), omega, 3.0)
+    assert x == pytest.approx(0.1, abs=1e-4) and abs(xd) < 1e-3
+
+
+def test_dsp_hold_never_diverges_with_the_dcm_beyond_the_feet():
+    omega = lip.lip_omega(9.81, 1.05)
+    # DCM 0.05 + 0.6 / 3.06 = 0.25, beyond a CoP range that ends at 0.15: held there
+    x, xd = _hold(0.05, 0.6, 0.0, (-0.05, 0.15), omega, 4.0)
+    assert x == pytest.approx(0.05 + 0.6 / omega, abs=1e-3) and abs(xd) < 1e-3

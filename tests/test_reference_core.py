@@ -310,3 +310,24 @@ def test_a_jump_in_the_pilot_lateral_data_is_blended_out():
     assert infos == 1 and core.pilot_jumps == 1
     assert np.max(np.abs(np.diff(ys))) < 0.001  # continuous (the raw jump is 83 mm scaled)
     assert ys[-1] == pytest.approx(ys[799] + 0.15 * 0.58 / 1.05, abs=0.02)  # then follows
+
+
+def test_a_lingering_dsp_brings_the_hwr_to_rest_on_its_feet():
+    # walking at 0.2 m/s, then the pilot stays in the next DSP: Eq. 3b alone would coast on
+    pilot = ScriptedPilot(x_h=lip.p1_xh_for_speed(0.2, lip.lip_omega(G, 1.05), 0.2, 0.12))
+    core = ReferenceCore(ReferenceConfig())
+    run(core, pilot, 2000)
+    k0 = next(k for k in range(2000, 3000) if pilot.phase_at(k * 0.001)[0] == Phase.DSP)
+    run(core, pilot, k0 - 2000, start=2000)
+    hwr = core.hwr
+    xd_touchdown = hwr.xd
+    assert hwr.phase == Phase.DSP and xd_touchdown > 0.1
+    xs = []
+    for k in range(k0, k0 + 3000):  # 3 s standing in that DSP
+        h = pilot.state(k0).replace(tick=k, t=k * 0.001)
+        xs.append(core.step(h, None, k, k * 0.001).reference.com_pos[0])
+    assert hwr.phase == Phase.DSP and hwr.holding
+    assert abs(hwr.xd) < 1e-3
+    feet = sorted((0.0, hwr.step_length))
+    assert feet[0] - 1e-3 <= hwr.x <= feet[1] + 1e-3  # at rest over its feet
+    assert np.max(np.abs(np.diff(xs))) < 1e-3  # no jump into the hold

@@ -91,6 +91,25 @@ class StandstillConfig:
 
 
 @dataclass
+class DspHoldConfig:
+    """A DSP that outlasts the T_DSP estimate (the pilot lingers, or stands): the H-LIP's
+    DSP (Eq. 3b) would coast the CoM out of its support, so the reference brings it to
+    rest between the feet instead (lip.dsp_hold_flow; docs/reference.md, "Long DSP")."""
+
+    enabled: bool = True
+    # held once the DSP is this much longer than the T_DSP estimate (the pilot's normal
+    # DSP jitter, ~10 ms, never triggers it)
+    margin_s: float = 0.05
+    # HWR (pilot scale): the held CoP may reach this far behind the rear foot and ahead of
+    # the front one (a human foot: heel and toe from the ankle; scaled, inside Tello's foot,
+    # heel 0.05 m and toe 0.10 m from its centre)
+    cop_heel_x: float = 0.08
+    cop_toe_x: float = 0.15
+    # robot: the lateral CoP is kept this far inside the feet (room for the controller)
+    cop_inset_y: float = 0.02
+
+
+@dataclass
 class LockstepConfig:
     # the first HumanState may take a while (the pilot starts last): wait this long for
     # it, then treat the pilot as lost (timing.lockstep_timeout_s applies afterwards)
@@ -105,4 +124,5 @@ class ReferenceConfig(ServiceConfig):
     scaling: ScalingConfig = field(default_factory=ScalingConfig)
     foothold: FootholdConfig = field(default_factory=FootholdConfig)
     standstill: StandstillConfig = field(default_factory=StandstillConfig)
+    dsp_hold: DspHoldConfig = field(default_factory=DspHoldConfig)
     lockstep: LockstepConfig = field(default_factory=LockstepConfig)

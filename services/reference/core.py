@@ -197,7 +197,10 @@ class ReferenceCore:
             z_cl_bounds=(st.z_cl_min, st.z_cl_max),
         )
         self.detector = HumanPhaseDetector(self.swing_on_z, self.contact_z, pc.ground_z)
-        self.hwr = HumanWalkingReference(self.omega_h, self.nominal_ssp, self.nominal_dsp)
+        dh = cfg.dsp_hold
+        self.hwr = HumanWalkingReference(
+            self.omega_h, self.nominal_ssp, self.nominal_dsp, dh.cop_heel_x, dh.cop_toe_x
+        )
         self.frontal = FrontalModel()
         self._constants()
         self.n_out = 0  # messages produced (the seq of both outputs; survives reset())
@@ -257,6 +260,7 @@ class ReferenceCore:
         self.blend_dyd = 0.0
         self.swing_ticks = 0
         self.dsp_valid = False
+        self.y_hold: tuple[float, float] | None = None  # held lateral CoM (robot world, y, yd)
         self.foothold = (0.0, 0.0)  # next touchdown (world x, y)
         self.foothold_set = False
         self.last_tick = -1
@@ -324,7 +328,9 @@ class ReferenceCore:
                 if self.fit.fit is not None:
                     self.eq17_prior = (self.fit.fit.t_ssp, self.fit.fit.z_cl)
         elif transition == D2S:
-            if self.dsp_valid:
+            # a held DSP (the pilot lingered) is not the walking DSP Eq. 6 plans with:
+            # it would make the next steps plan for a coasting DSP that is then held
+            if self.dsp_valid and not hwr.holding:
                 measured = hwr.t + self.dt
                 a = cfg.step_timing.dsp_filter
                 self.t_dsp_est = (1.0 - a) * self.t_dsp_est + a * measured
@@ -336,6 +342,12 @@ class ReferenceCore:
         if (hwr.phase == Phase.SSP and transition == NONE) or transition == D2S:
             self._update_fit(h, fresh, stance, transition)
         hwr.t_ssp, hwr.t_dsp = self.t_ssp_est, self.t_dsp_est
+        # a piloted DSP that outlasts the T_DSP Eq. 6 planned with is held (the autonomous
+        # standstill has its own rest logic)
+        hold = cfg.dsp_hold
+        hwr.hold_after = (
+            self.t_dsp_est + hold.margin_s if hold.enabled and not self.autonomous else math.inf
+        )
 
         # -- Algorithm 1 ---------------------------------------------------------------------
         x_h = 0.0 if self.autonomous or h is None else self._h_com[0]
@@ -493,9 +505,14 @@ class ReferenceCore:
                 fm.plan(hwr.stance, self.t_ssp_est - hwr.t, self.t_ssp_est, self.t_dsp_est)
             y_eq, yd_eq, f_eq = self._frontal_model_output()
             self.prev_y = None  # the resume blend takes over from here
+            self.y_hold = None
             return y_eq, yd_eq, f_eq, self.width_h
         if h is None:
             return 0.0, 0.0, 0.0, self.cfg.human.foot_width
+        feet = self._h_feet
+        width = abs(feet[0][1] - feet[1][1])
+        if hwr.holding and self._robot_ok and self.prev_y is not None:
+            return (*self._frontal_hold(), width)
         y_h, yd_h = self._h_com[1], self._h_vel[1]
         if self.cfg.bilateral.frontal_force_source == "force_plate":
             f_h = float(h.wrench[1])
@@ -503,7 +520,14 @@ class ReferenceCore:
             f_h = self.lip_force_h * (y_h - float(h.cop[1]))
         ss = self.cfg.standstill
         prev = self.prev_y
-        if prev is not None and self.blend_left <= 0.0 and abs(y_h - prev[0]) > ss.pilot_jump_m:
+        if self.y_hold is not None and prev is not None:
+            # the held DSP is over: back to the pilot, the offset blended out as after a
+            # standstill
+            self.y_hold = None
+            self.blend_dy = prev[0] - y_h
+            self.blend_dyd = prev[1] - yd_h
+            self.blend_left = ss.resume_blend_s
+        elif prev is not None and self.blend_left <= 0.0 and abs(y_h - prev[0]) > ss.pilot_jump_m:
             # no body moves this far in a tick: a glitch or a reset of the pilot's data.
             # Count it and blend from where the reference was, as after a standstill.
             self.pilot_jumps += 1
@@ -517,9 +541,50 @@ class ReferenceCore:
             yd_h += w * self.blend_dyd
             self.blend_left = max(0.0, self.blend_left - self.dt)
         self.prev_y = (y_h, yd_h)
-        feet = self._h_feet
-        width = abs(feet[0][1] - feet[1][1])
         return y_h, yd_h, f_h, width
+
+    def _p2_start_dcm(self) -> float:
+        """World y of the lateral DCM with which the next SSP starts on the P2 orbit the
+        footholds aim for (stance = the foot that landed last; Eq. 5 orbit, omega_R)."""
+        fc, st = self.cfg.foothold, self.hwr.stance
+        if fc.width_source == "robot":
+            width = self.cfg.robot_model.foot_width
+        else:  # the scaled pilot's, as lateral_step plans the next footholds
+            width = self.scaling.length * abs(self._h_feet[0][1] - self._h_feet[1][1])
+        width = min(max(width, fc.min_width), fc.max_width)
+        y_star, yd_star = lip.p2_orbit(self.omega_r, self.t_ssp_est, self.t_dsp_est, width, st)
+        # the symmetric orbit starts its SSP at (y*, -yd*)
+        return self._r_feet[st][1] + lip.dcm(y_star, -yd_star, self.omega_r)
+
+    def _frontal_hold(self) -> tuple[float, float, float]:
+        """A held DSP, frontal: the robot's lateral CoM brought to rest where its next SSP
+        starts on the P2 orbit (`_p2_start_dcm`: the weight shifted toward the foot that
+        landed last), by lip.dsp_hold_flow with omega_R, the CoP inside its measured feet.
+
+        The scaled pilot's lateral CoM is a position about the origin, not about the
+        robot's feet (the robot's footholds follow its own lateral dynamics, wider than the
+        scaled pilot's): held there, it pulls the robot's CoM toward a point that may be
+        off its support or on the wrong side of its next stance foot, and the SSP after the
+        long DSP then starts far inside the stance foot, at rest: the LIP falls outward
+        faster than any step within the width limits can catch. Starts from the robot's
+        measured lateral state; returned in the pilot's frame, like the scaled pilot.
+        """
+        sc, law = self.scaling, self.law
+        oy = self.origin[1] if self.origin is not None else self.cfg.scaling.origin_y
+        if self.y_hold is None:  # from the robot as measured: the reference is then one
+            # it can follow (its own capture), not one that has left its feet already
+            self.y_hold = (self._r_com[1], self._r_vel[1])
+        left, right = self._r_feet[0][1], self._r_feet[1][1]
+        inset = self.cfg.dsp_hold.cop_inset_y
+        lo, hi = min(left, right) + inset, max(left, right) - inset
+        if lo > hi:
+            lo = hi = 0.5 * (left + right)
+        rest = min(max(self._p2_start_dcm(), lo), hi)
+        y, yd, ydd = lip.dsp_hold_flow(*self.y_hold, rest, (lo, hi), self.omega_r, self.dt)
+        self.y_hold = (y, yd)
+        out = ((y - oy) / sc.length, yd / sc.velocity)
+        self.prev_y = out
+        return out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale
 
     def _outputs(self, tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition, at_rest):
         cfg = self.cfg
