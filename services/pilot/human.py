@@ -289,21 +289,28 @@ class HumanModel:
         A nominal DSP is the H-LIP's (Eq. 1: ydd = 0, the CoP moves with the CoM). A long
         one (the first, or a lingering DSP) is what people do: hold the CoM between the
         feet, then in the last 0.25 s shift the weight toward the next stance foot up to
-        the P2 orbit's velocity, so the next SSP starts near the orbit.
+        the P2 orbit's velocity, so the next SSP starts near the orbit. A pilot who has
+        stopped (the scenario is over) stands: it holds the CoM between the feet for as
+        long as it stands (with the H-LIP's ydd = 0 its lateral velocity at touchdown
+        would carry it off its feet, to a `_check_balance` reset).
         """
         plan = self.plan
-        if self.step_count > 0 and plan.t_dsp <= self.gait.t_dsp + 0.05:
-            return 0.0
-        nxt = 1 - self.stance  # the foot that landed last is the next stance foot
         remaining = plan.t_dsp - self.phase_t
-        if remaining > _SHIFT_S:
+        if self.stop_requested or (remaining > _SHIFT_S and not self._nominal_dsp()):
             # hold the CoM between the feet, leaning into a steady haptic push
             mid = 0.5 * (self.foot[LEFT][1] + self.foot[RIGHT][1])
             mid -= self._fy / self._m_w2
             return -25.0 * (self.y - mid) - 10.0 * self.yd
+        if self._nominal_dsp():
+            return 0.0
+        nxt = 1 - self.stance  # the foot that landed last is the next stance foot
         _y, yd_pre = self._p2[nxt]
         yd_want = -yd_pre * (1.0 - max(remaining, 0.0) / _SHIFT_S)  # SSP starts at -yd*
         return (yd_want - self.yd) / 0.05
+
+    def _nominal_dsp(self) -> bool:
+        """This DSP is a walking one (not the first, not a lingering one)."""
+        return self.step_count > 0 and self.plan.t_dsp <= self.gait.t_dsp + 0.05
 
     def _start_ssp(self) -> None:
         self.phase = SSP
