@@ -537,7 +537,11 @@ def test_subprocess_node_with_a_wedged_loop_still_exits(make_cfg, router_endpoin
     with _watched_echo(make_cfg, router_endpoint) as (proc, watch):
         client = Plain("client", make_cfg(ServiceConfig))
         try:
-            assert control(client.session, client.keys, "echo", "wedge")["ok"]
+            # a new session learns the queryable's route shortly after it opens
+            assert wait_until(
+                lambda: control(client.session, client.keys, "echo", "wedge", timeout=0.5)["ok"],
+                timeout=10.0,
+            )
         finally:
             client.close()
         time.sleep(0.1)  # the loop takes the request, then blocks
