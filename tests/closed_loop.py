@@ -127,6 +127,10 @@ def run_scenario(
             out = pilot.step(k, force, float(seen.com_pos[0]), float(seen.com_vel[0]))
         verdict = gateway.on_datagram(codec.encode_state(out.sample), CRIO_ADDR, k * dt)
         human = verdict.human
+        # in the stack a rejected packet publishes no HumanState and lockstep stops on it
+        assert human is not None, (
+            f"tick {k}: the gateway rejected the pilot's packet: {verdict.reason}"
+        )
         robot_prev = states[k - 1] if k >= 1 else None
         ro = ref.step(human, robot_prev, k, k * dt)
         gateway.set_command(ro.haptic, ro.haptic.tick * dt)
