@@ -27,7 +27,7 @@ from common.messages import (
 )
 
 from .bilateral import BilateralLaw, saturate
-from .config import ReferenceConfig
+from .config import DspHoldConfig, ReferenceConfig
 from .foothold import lateral_step, sagittal_step
 from .hwr import HumanWalkingReference
 from .phase import D2S, NONE, S2D, HumanPhaseDetector
@@ -198,6 +198,7 @@ class ReferenceCore:
         )
         self.detector = HumanPhaseDetector(self.swing_on_z, self.contact_z, pc.ground_z)
         dh = cfg.dsp_hold
+        _check_dsp_hold(dh)
         self.hwr = HumanWalkingReference(
             self.omega_h, self.nominal_ssp, self.nominal_dsp, dh.cop_heel_x, dh.cop_toe_x
         )
@@ -261,6 +262,7 @@ class ReferenceCore:
         self.swing_ticks = 0
         self.dsp_valid = False
         self.y_hold: tuple[float, float] | None = None  # held lateral CoM (robot world, y, yd)
+        self._y_hold_target: tuple[float, tuple[float, float]] = (0.0, (0.0, 0.0))
         self.foothold = (0.0, 0.0)  # next touchdown (world x, y)
         self.foothold_set = False
         self.last_tick = -1
@@ -574,13 +576,16 @@ class ReferenceCore:
         if self.y_hold is None:  # from the robot as measured: the reference is then one
             # it can follow (its own capture), not one that has left its feet already
             self.y_hold = (self._r_com[1], self._r_vel[1])
-        left, right = self._r_feet[0][1], self._r_feet[1][1]
-        inset = self.cfg.dsp_hold.cop_inset_y
-        lo, hi = min(left, right) + inset, max(left, right) - inset
-        if lo > hi:
-            lo = hi = 0.5 * (left + right)
-        rest = min(max(self._p2_start_dcm(), lo), hi)
-        y, yd, ydd = lip.dsp_hold_flow(*self.y_hold, rest, (lo, hi), self.omega_r, self.dt)
+            # the feet stay down and the gait estimates stay fixed while the DSP is held:
+            # its CoP range and rest point are set once
+            left, right = self._r_feet[0][1], self._r_feet[1][1]
+            inset = self.cfg.dsp_hold.cop_inset_y
+            lo, hi = min(left, right) + inset, max(left, right) - inset
+            if lo > hi:
+                lo = hi = 0.5 * (left + right)
+            self._y_hold_target = (min(max(self._p2_start_dcm(), lo), hi), (lo, hi))
+        rest, cop = self._y_hold_target
+        y, yd, ydd = lip.dsp_hold_flow(*self.y_hold, rest, cop, self.omega_r, self.dt)
         self.y_hold = (y, yd)
         out = ((y - oy) / sc.length, yd / sc.velocity)
         self.prev_y = out
@@ -752,3 +757,11 @@ class ReferenceCore:
             self.foothold = (ox + sc.pos(hwr.stance_world + hwr.step_length), y)
         self.foothold_set = hwr.phase == Phase.SSP or self.foothold_set
         return self.foothold
+
+
+def _check_dsp_hold(dh: DspHoldConfig) -> None:
+    """Refuse a `dsp_hold` table whose held CoP range would not be a range."""
+    for key in ("margin_s", "cop_heel_x", "cop_toe_x", "cop_inset_y"):
+        value = getattr(dh, key)
+        if value < 0.0:
+            raise ValueError(f"dsp_hold.{key} = {value!r}: allowed values: >= 0")
