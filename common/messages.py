@@ -87,6 +87,7 @@ class ReferenceFlags:
     STANDSTILL = 1 << 0  # pilot data stale: bringing the robot to rest
     PILOT_STALE = 1 << 1
     ROBOT_STALE = 1 << 2
+    STANDBY = 1 << 3  # not engaged: the robot is held standing (DESIGN 5, engagement)
 
 
 # ----------------------------------------------------------------------------------------
@@ -654,6 +655,7 @@ EVENT_KINDS = (
     "reset",
     "info",
     "scenario",
+    "engage",
 )
 
 MESSAGE_TYPES: tuple[type[Message], ...] = (

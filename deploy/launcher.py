@@ -259,6 +259,11 @@ def run_stack(
                 raise RuntimeError(f"no liveliness from {missing} within {start_timeout:.0f} s")
             time.sleep(0.05)
         time.sleep(1.0)  # peer-to-peer links form after liveliness (gossip): let them settle
+        # The operator's engage, sent before the clocks start: the reference couples the
+        # pilot at its first safe moment (in lockstep that is the same tick every run).
+        reply = control(node.session, node.keys, "reference", "engage", timeout=5.0)
+        if not reply.get("ok"):
+            raise RuntimeError(f"reference did not take the engage: {reply}")
         for name in CLOCK_SOURCES:
             reply = control(node.session, node.keys, name, "start", timeout=5.0)
             if not reply.get("ok"):

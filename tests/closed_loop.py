@@ -102,6 +102,7 @@ def run_scenario(
     gateway = GatewayCore(gcfg)
     codec = gateway.codec  # the pilot speaks the gateway's codec, as in the stack
     ref = ReferenceCore(reference if reference is not None else load(ReferenceConfig, env={}))
+    ref.engage()  # the operator's engage, before tick 0 (as the launcher sends it)
     ctl = ControllerCore(controller if controller is not None else load(ControllerConfig, env={}))
     sim = SimCore(load(SimConfig, env={}))
     dt = pcfg.timing.dt

@@ -20,16 +20,16 @@ from services.controller.core import ControllerCore
 from services.pilot.config import PilotConfig
 from services.pilot.node import make_core
 from services.reference.config import ReferenceConfig
-from services.reference.core import ReferenceCore
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
+from tests.reference_helpers import walking_core
 
 
 @pytest.mark.slow
 def test_controller_steps_with_the_reference_service_and_virtual_pilot():
     pcfg = load(PilotConfig, overrides=['pilot.scenario="step-in-place"'], env={})
     pilot = make_core(pcfg)
-    ref = ReferenceCore(load(ReferenceConfig, env={}))
+    ref = walking_core(load(ReferenceConfig, env={}))
     ctl = ControllerCore(load(ControllerConfig, env={}))
     sim = SimCore(load(SimConfig, env={}))
     contact_z = pcfg.human.contact_z

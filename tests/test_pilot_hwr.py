@@ -14,7 +14,7 @@ from services.hmi_gateway.validate import InboundValidator
 from services.pilot.config import PilotConfig
 from services.pilot.node import make_core
 from services.reference.config import ReferenceConfig
-from services.reference.core import ReferenceCore
+from tests.reference_helpers import walking_core
 
 DT = 0.001
 
@@ -28,7 +28,7 @@ def _drive(feedback: bool, seconds: float = 44.0):
     pilot = make_core(load(PilotConfig, env={}))
     val = InboundValidator(load(HmiGatewayConfig, env={}))
     codec = Codec("tele-v1")
-    ref = ReferenceCore(load(ReferenceConfig, env={}))
+    ref = walking_core(load(ReferenceConfig, env={}))
     n = round(seconds / DT)
     robot_x = np.zeros(n)
     seen = [None, None]

@@ -13,9 +13,9 @@ from common import lip
 from common.messages import LEFT, RIGHT, HapticFlags, HumanState, RobotState
 from services.reference.bilateral import BilateralLaw, saturate
 from services.reference.config import ReferenceConfig
-from services.reference.core import ReferenceCore
 from services.reference.foothold import lateral_step, sagittal_step
 from services.reference.scaling import Scaling
+from tests.reference_helpers import walking_core
 
 G = 9.81
 W_H, W_R = lip.lip_omega(G, 1.05), lip.lip_omega(G, 0.58)
@@ -77,7 +77,7 @@ finite_state = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e3, 
 @settings(max_examples=60, deadline=None)
 def test_core_haptic_command_is_finite_and_limited_for_any_finite_input(hv, rv, ticks):
     """Whatever finite HumanState and RobotState arrive, the haptic force is finite."""
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     feet = np.array([[0.0, 0.09, 0.0], [0.0, -0.09, 0.0]])
     for k in range(ticks % 7 + 1):
         human = HumanState(
@@ -106,7 +106,7 @@ def test_core_haptic_command_is_finite_and_limited_for_any_finite_input(hv, rv, 
 def test_core_haptic_is_zero_for_a_synchronised_robot_and_flags_stale(velocity, compare_to):
     cfg = ReferenceConfig()
     cfg.scaling.velocity, cfg.bilateral.compare_to = velocity, compare_to
-    core = ReferenceCore(cfg)
+    core = walking_core(cfg)
     human = HumanState(tick=0, com_vel=np.array([0.0, 0.1]))
     # synchronised: the reference's velocity, or the normalised-velocity match (DESIGN law)
     v_sync = core.scaling.vel(0.1) if compare_to == "reference" else SC.vel(0.1)
@@ -150,7 +150,7 @@ def test_scaling_modes():
 
 
 def test_foothold_with_robot_state_is_relative_to_its_stance_foot():
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     feet = np.array([[0.0, 0.0875, 0.0], [0.0, -0.0875, 0.0]])
     robot = RobotState(
         com_pos=np.array([0.2, 0.0, 0.58]),
@@ -172,7 +172,7 @@ def _walk_with_robot_at_reference(cfg: ReferenceConfig, ticks: int = 1200):
     from tests.test_reference_core import ScriptedPilot
 
     pilot = ScriptedPilot(x_h=lip.p1_xh_for_speed(0.2, W_H, 0.2015, 0.1235))
-    core = ReferenceCore(cfg)
+    core = walking_core(cfg)
     prev = None
     outs = []
     for k in range(ticks):

@@ -12,6 +12,7 @@ import pytest
 
 from common import lip
 from common.messages import ReferenceFlags
+from tests.reference_helpers import walking_core
 from tests.test_reference_core import ScriptedPilot
 
 pytestmark = pytest.mark.slow
@@ -20,15 +21,13 @@ pytestmark = pytest.mark.slow
 def test_robot_walks_the_reference_without_falling():
     from services.controller.config import ControllerConfig
     from services.controller.core import ControllerCore
-    from services.reference.config import ReferenceConfig
-    from services.reference.core import ReferenceCore
     from services.sim.config import SimConfig
     from services.sim.core import SimCore
 
     sim, ctl, ref = (
         SimCore(SimConfig()),
         ControllerCore(ControllerConfig()),
-        ReferenceCore(ReferenceConfig()),
+        walking_core(),
     )
     s = 0.58 / 1.05
     t_s, t_d = lip.detected_gait(0.25, 0.075, 0.06, 0.007, 0.004)
@@ -54,15 +53,13 @@ def test_robot_walks_the_reference_without_falling():
 def test_stale_pilot_brings_the_simulated_robot_to_rest_and_back():
     from services.controller.config import ControllerConfig
     from services.controller.core import ControllerCore
-    from services.reference.config import ReferenceConfig
-    from services.reference.core import ReferenceCore
     from services.sim.config import SimConfig
     from services.sim.core import SimCore
 
     sim, ctl, ref = (
         SimCore(SimConfig()),
         ControllerCore(ControllerConfig()),
-        ReferenceCore(ReferenceConfig()),
+        walking_core(),
     )
     s = 0.58 / 1.05
     t_s, t_d = lip.detected_gait(0.25, 0.075, 0.06, 0.007, 0.004)

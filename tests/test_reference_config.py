@@ -14,6 +14,7 @@ from common.config import ConfigError, load
 from common.messages import HapticFlags, HumanState
 from services.reference.config import ReferenceConfig
 from services.reference.core import ReferenceCore
+from tests.reference_helpers import walking_core
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,7 +58,7 @@ def test_entry_point_help():
 
 
 def test_a_non_finite_result_holds_the_last_reference():
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     good = core.step(HumanState(tick=0), None, 0, 0.0)
     core.hwr.x_plus = math.nan  # corrupt the state as a bug would
     out = core.step(HumanState(tick=1), None, 1, 0.001)

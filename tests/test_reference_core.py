@@ -13,6 +13,7 @@ from common import lip
 from common.messages import LEFT, RIGHT, HumanState, Phase, ReferenceFlags, RobotState
 from services.reference.config import ReferenceConfig
 from services.reference.core import ReferenceCore
+from tests.reference_helpers import walking_core
 
 G = 9.81
 
@@ -119,7 +120,7 @@ def robot_following(ref):
 # ------------------------------------------------------------------------------------------
 def test_phase_and_step_events_follow_the_pilot():
     pilot = ScriptedPilot()
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     outs = run(core, pilot, 2000)
     kinds = [(k, e[0]) for k, o in enumerate(outs) for e in o.events]
     starts = [k for k, e in kinds if e == "step_start"]
@@ -151,7 +152,7 @@ def test_hwr_settles_on_the_p1_orbit_of_the_pilot_lean(v):
     t_s, t_d = detected(pilot)
     x_h = lip.p1_xh_for_speed(v, lip.lip_omega(G, 1.05), t_s, t_d)
     pilot.x_h = x_h
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     run(core, pilot, 3000)
     x_star, xd_star = lip.p1_target_hlip(x_h, core.omega_h, t_s, t_d)
     hwr = core.hwr
@@ -186,7 +187,7 @@ def test_algorithm1_speed_schedule_reaches_each_p1_speed_within_two_steps():
         return 0.0 if i < 0 else lean[i]
 
     pilot.x_h = x_h
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     n = int((0.5 + len(speeds)) * seg / 0.001)
     outs = run(core, pilot, n)
     per_step = _per_step_speeds(outs)
@@ -213,7 +214,7 @@ def test_reference_fields_are_consistent_with_the_scaling(velocity):
     pilot = ScriptedPilot(x_h=lip.p1_xh_for_speed(0.2, lip.lip_omega(G, 1.05), 0.2, 0.12))
     cfg = ReferenceConfig()
     cfg.scaling.velocity = velocity
-    core = ReferenceCore(cfg)
+    core = walking_core(cfg)
     outs = run(core, pilot, 1500)
     ref = outs[-1].reference
     s = 0.58 / 1.05
@@ -238,7 +239,7 @@ def test_reference_fields_are_consistent_with_the_scaling(velocity):
 
 def test_robot_force_feedforward_is_the_scaled_hwr_force_when_synchronised():
     pilot = ScriptedPilot(x_h=0.1)
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     prev = None
     peak = 0.0
     for k in range(1500):
@@ -255,7 +256,7 @@ def test_robot_force_feedforward_is_the_scaled_hwr_force_when_synchronised():
 
 def test_stale_pilot_brings_the_robot_to_rest_and_resumes_without_a_jump():
     pilot = ScriptedPilot(x_h=lip.p1_xh_for_speed(0.2, lip.lip_omega(G, 1.05), 0.2, 0.12))
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     outs = run(core, pilot, 2100)  # walking at 0.2 m/s, mid-step at the end
     events = []
     refs = []
@@ -287,7 +288,7 @@ def test_stale_pilot_brings_the_robot_to_rest_and_resumes_without_a_jump():
 
 def test_outputs_stay_finite_and_bounded_with_noisy_feet():
     pilot = ScriptedPilot(x_h=0.12, noise=0.001, seed=3)
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     outs = run(core, pilot, 3000)
     for o in outs:
         r = o.reference
@@ -298,7 +299,7 @@ def test_outputs_stay_finite_and_bounded_with_noisy_feet():
 
 def test_a_jump_in_the_pilot_lateral_data_is_blended_out():
     pilot = ScriptedPilot()
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     ys, infos = [], 0
     for k in range(1200):
         h = pilot.state(k)
@@ -315,7 +316,7 @@ def test_a_jump_in_the_pilot_lateral_data_is_blended_out():
 def test_a_lingering_dsp_brings_the_hwr_to_rest_on_its_feet():
     # walking at 0.2 m/s, then the pilot stays in the next DSP: Eq. 3b alone would coast on
     pilot = ScriptedPilot(x_h=lip.p1_xh_for_speed(0.2, lip.lip_omega(G, 1.05), 0.2, 0.12))
-    core = ReferenceCore(ReferenceConfig())
+    core = walking_core()
     run(core, pilot, 2000)
     k0 = next(k for k in range(2000, 3000) if pilot.phase_at(k * 0.001)[0] == Phase.DSP)
     run(core, pilot, k0 - 2000, start=2000)

@@ -11,8 +11,8 @@ from common.config import ServiceConfig
 from common.messages import Event, HapticCommand, Reference, ReferenceFlags, RobotState
 from common.node import Node, alive_services, control
 from services.reference.config import ReferenceConfig
-from services.reference.core import ReferenceCore
 from services.reference.node import ReferenceNode
+from tests.reference_helpers import walking_core
 from tests.test_reference_core import ScriptedPilot
 
 pytestmark = pytest.mark.timeout(120)
@@ -79,7 +79,7 @@ def test_lockstep_publishes_every_tick_and_matches_the_core(make_cfg):
         assert wait_until(lambda: (collect(), len(haptic) >= n)[1], timeout=5.0)
         assert sorted(got) == list(range(n)) and sorted(haptic) == list(range(n))
         # deterministic: the same inputs through the core in-process give the same output
-        core = ReferenceCore(ReferenceConfig())
+        core = walking_core()
         for k in range(n):
             robot = robot_state(k - 1, 0.001 * (k - 1)) if k > 0 else None
             out = core.step(pilot.state(k), robot, k, k * 0.001)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from common.config import ServiceConfig
+from common.config import ConfigError, ServiceConfig
 
 
 @dataclass
@@ -110,6 +110,36 @@ class DspHoldConfig:
 
 
 @dataclass
+class EngageConfig:
+    """Engagement (DESIGN section 5): the robot stands until an operator engages, and the
+    pilot is coupled to it only at a safe moment (docs/reference.md, "Engagement")."""
+
+    # engage without an operator's request, at the first safe moment (scripted studies;
+    # the launcher sends `ctl reference engage` instead)
+    auto: bool = False
+    # safe moment: the pilot standing, in DSP for at least this long (longer than any
+    # walking DSP: T_DSP <= 0.15 s) ...
+    min_dsp_s: float = 0.2
+    # ... with its CoM on the HMI near still: sagittal and lateral speed below these [m/s]
+    # (a pilot who keeps stepping is coupled when it pauses: docs/reference.md)
+    max_pilot_speed: float = 0.1
+    max_pilot_lateral_speed: float = 0.05
+    # at coupling, the pilot's lean (x_H) ramps in over ramp_s and its lateral velocity is
+    # blended in from the robot's rest over blend_s (0: coupled as at a lockstep start)
+    ramp_s: float = 1.0
+    blend_s: float = 0.2
+    # couple only once the robot's state is known (its origin is latched from it); off only
+    # for studies of the reference alone
+    require_robot: bool = True
+
+    def __post_init__(self) -> None:
+        for key in ("min_dsp_s", "max_pilot_speed", "max_pilot_lateral_speed", "ramp_s", "blend_s"):
+            value = getattr(self, key)
+            if not value >= 0.0:
+                raise ConfigError(f"engage.{key} = {value!r}: allowed values: >= 0")
+
+
+@dataclass
 class LockstepConfig:
     # the first HumanState may take a while (the pilot starts last): wait this long for
     # it, then treat the pilot as lost (timing.lockstep_timeout_s applies afterwards)
@@ -125,4 +155,5 @@ class ReferenceConfig(ServiceConfig):
     foothold: FootholdConfig = field(default_factory=FootholdConfig)
     standstill: StandstillConfig = field(default_factory=StandstillConfig)
     dsp_hold: DspHoldConfig = field(default_factory=DspHoldConfig)
+    engage: EngageConfig = field(default_factory=EngageConfig)
     lockstep: LockstepConfig = field(default_factory=LockstepConfig)

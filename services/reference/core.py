@@ -10,7 +10,6 @@ autonomous frontal H-LIP takes over and both planes are brought to rest.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,138 +27,15 @@ from common.messages import (
 
 from .bilateral import BilateralLaw, saturate
 from .config import DspHoldConfig, ReferenceConfig
+from .engagement import DISENGAGING, Engagement
 from .foothold import lateral_step, sagittal_step
+from .frontal_model import FrontalModel
 from .hwr import HumanWalkingReference
+from .output import ReferenceOutput
 from .phase import D2S, NONE, S2D, HumanPhaseDetector
 from .scaling import Scaling
+from .standby import Standby
 from .step_timing import StepTimeFit
-
-
-@dataclass(slots=True)
-class ReferenceOutput:
-    reference: Reference
-    haptic: HapticCommand
-    events: list[tuple[str, dict]] = field(default_factory=list)
-
-
-class FrontalModel:
-    """Autonomous frontal H-LIP, used only while the pilot is stale (or on standstill).
-
-    It runs in the robot's world frame with omega_R, started (and re-started at every
-    lift-off) from the robot's measured lateral state and stance foot, so the frontal
-    reference and the lateral footholds stay consistent with the robot; without a robot
-    state it runs in the pilot's frame with omega_H (the same logic, an exact model).
-
-    It brings the lateral motion to rest in three footfalls, each planned at the start
-    of its SSP from the (predicted) pre-impact state (Eq. 3a, Eq. 5):
-    0. ``lip.two_step_to``: the step that, with the next, ends two SSPs later at rest
-       half a width inside the stance foot;
-    1. the step that makes the next SSP end with zero lateral velocity (one equation,
-       one unknown: the velocity row of Eq. 5);
-    2. the last step, twice the CoM's offset from the stance foot (clamped to the width
-       limits), so the feet are symmetric about the resting CoM.
-    The DSP after it is the standstill: the reference then settles on the midpoint of
-    the feet (critically damped, ``settle_tau`` s), where a DSP can hold it.
-    """
-
-    def __init__(self, settle_tau: float = 0.15) -> None:
-        self.active = False
-        self.settle_tau = settle_tau
-        self.omega = 1.0
-        self.robot_frame = False
-        self.settled = False
-        self.reset_state(0.0, 0.0, 0.0, Phase.DSP)
-
-    def reset_state(self, y_world: float, yd: float, foot_y: float, phase: int) -> None:
-        self.foot_y = foot_y  # stance foot (newest in DSP)
-        self.other_y = foot_y  # the other foot
-        self.y_plus, self.yd_plus = y_world - foot_y, yd
-        self.y, self.yd = self.y_plus, self.yd_plus
-        self.t = 0.0
-        self.phase = phase
-
-    def start(
-        self,
-        omega: float,
-        robot_frame: bool,
-        y_world: float,
-        yd: float,
-        foot_y: float,
-        other_y: float,
-        phase: int,
-        width: float,
-        limits: tuple[float, float],
-    ) -> None:
-        self.active = True
-        self.omega = omega
-        self.robot_frame = robot_frame
-        self.width = width
-        self.limits = limits
-        self.reset_state(y_world, yd, foot_y, phase)
-        self.other_y = other_y
-        self.stage = 0
-        self.step = 0.0  # planned offset of the next foot from foot_y
-        self.planned = False
-        self.settled = False
-        self.settle_from: tuple[float, float] | None = None
-
-    def tick(self, phase: int, transition: int, dt: float) -> None:
-        self.t += dt
-        if self.settle_from is not None:
-            self._settle()
-        elif self.phase == Phase.SSP:
-            self.y, self.yd = lip.ssp_flow(self.y_plus, self.yd_plus, self.omega, self.t)
-        else:
-            self.y, self.yd = lip.dsp_flow(self.y_plus, self.yd_plus, self.t)
-        if transition == S2D:
-            self.other_y = self.foot_y + self.step  # the swing foot lands
-            self.stage += 1
-            self.planned = False
-            if self.stage >= 3:  # the last footfall: settle in this DSP
-                self.settled = True
-                self.settle_from = (self.foot_y + self.y, self.yd)
-                self.t = 0.0
-        elif transition == D2S:
-            self.foot_y, self.other_y = self.other_y, self.foot_y
-            self.y, self.yd = lip.reset_d2s(self.y, self.yd, self.step)  # Eq. 2b
-        if transition != NONE and self.settle_from is None:
-            self.y_plus, self.yd_plus = self.y, self.yd
-            self.t = 0.0
-            self.phase = phase
-
-    def _settle(self) -> None:
-        """Critically damped approach of the midpoint of the feet, at rest."""
-        y0, v0 = self.settle_from
-        mid = 0.5 * (self.foot_y + self.other_y)
-        tau = self.settle_tau
-        e0 = y0 - mid
-        c = v0 + e0 / tau
-        decay = math.exp(-self.t / tau)
-        y_world = mid + (e0 + c * self.t) * decay
-        self.yd = (c - (e0 + c * self.t) / tau) * decay
-        self.y = y_world - self.foot_y
-
-    def plan(self, stance: int, remaining: float, t_ssp: float, t_dsp: float) -> None:
-        """At the start of each autonomous SSP: this footfall's lateral step."""
-        if self.planned:
-            return
-        self.planned = True
-        y_pre, yd_pre = lip.ssp_flow(self.y, self.yd, self.omega, max(remaining, 0.0))
-        side = -1.0 if stance == LEFT else 1.0  # the swing foot's side
-        lo, hi = self.limits
-        if self.stage == 0:
-            y_rest = side * 0.5 * self.width  # CoM half a width inside the stance foot
-            u, _ = lip.two_step_to(y_pre, yd_pre, y_rest, 0.0, self.omega, t_ssp, t_dsp)
-        elif self.stage == 1:
-            A, B = lip.s2s_matrices(self.omega, t_ssp, t_dsp)
-            u = -(A[1, 0] * y_pre + A[1, 1] * yd_pre) / B[1]
-        else:
-            u = 2.0 * y_pre
-        self.step = side * min(max(side * u, lo), hi)  # on the swing side, within limits
-
-    @property
-    def world_y(self) -> float:
-        return self.foot_y + self.y
 
 
 class ReferenceCore:
@@ -203,6 +79,8 @@ class ReferenceCore:
             self.omega_h, self.nominal_ssp, self.nominal_dsp, dh.cop_heel_x, dh.cop_toe_x
         )
         self.frontal = FrontalModel()
+        self.engagement = Engagement(cfg.engage)
+        self.standby = Standby()
         self._constants()
         self.n_out = 0  # messages produced (the seq of both outputs; survives reset())
         self.nonfinite = 0  # ticks whose result was not finite (held the last Reference)
@@ -254,6 +132,8 @@ class ReferenceCore:
         self.autonomous = False
         self.blend_left = 0.0
         self.ramp_left = 0.0
+        self.blend_s = cfg.standstill.resume_blend_s  # length of the blend / ramp under way
+        self.ramp_s = cfg.standstill.resume_ramp_s
         self.prev_y: tuple[float, float] | None = None  # last frontal output (pilot frame)
         self.pilot_jumps = 0
         self.jump_event = False
@@ -274,8 +154,8 @@ class ReferenceCore:
     def step(
         self, human: HumanState | None, robot: RobotState | None, tick: int, t: float
     ) -> ReferenceOutput:
-        cfg = self.cfg
-        events: list[tuple[str, dict]] = []
+        """One tick. ``t`` ages the inputs (the caller's clock); the outputs are stamped
+        ``tick`` and ``tick * dt``, the robot's time (docs/architecture.md, "Time")."""
         fresh = human is not None
         if fresh:
             self.human, self.human_t = human, t
@@ -289,6 +169,22 @@ class ReferenceCore:
             self._r_feet = robot.foot_pos.tolist()
             if self.origin is None:
                 self.origin = (self._r_com[0], self._r_com[1])
+        eng = self.engagement
+        events: list[tuple[str, dict]] = []
+        if not eng.coupled:
+            if not self._couple_now(fresh, t):
+                return self.standby.output(self, tick, t)
+            events.append(("engage", {"state": eng.state, "pilot_vel": self._h_vel}))
+        out = self._walk(fresh, tick, t, events)
+        if eng.state == DISENGAGING and out.reference.flags & ReferenceFlags.STANDSTILL:
+            eng.at_rest()
+            self.standby.hold_at(out.reference.com_pos)
+            out.events.append(("engage", {"state": eng.state}))
+        return out
+
+    def _walk(self, fresh: bool, tick: int, t: float, events: list) -> ReferenceOutput:
+        """Coupled: Algorithm 1 from the pilot (or the autonomous standstill)."""
+        cfg = self.cfg
         h = self.human
         stale_now = h is None or (t - self.human_t) > self.stale_timeout
         robot_ok = self.robot is not None and (t - self.robot_t) <= self.stale_timeout
@@ -298,13 +194,17 @@ class ReferenceCore:
         if not stale_now and self.stale:
             events.append(("pilot_resumed", {"standstill": self.autonomous}))
         self.stale = stale_now and h is not None
-        want_autonomous = self.stale or self.standstill_requested or h is None
+        want_autonomous = (
+            self.stale
+            or self.standstill_requested
+            or h is None
+            or self.engagement.state == DISENGAGING
+        )
 
         # -- phase: the pilot's feet, or our own clock while autonomous ------------------
         upd = None
         if fresh:
-            feet = self._h_feet
-            upd = self.detector.update(feet[0][2], feet[1][2])
+            upd = self._detect()
         if want_autonomous and not self.autonomous:
             self._enter_autonomous()
         transition, stance = NONE, self.hwr.stance
@@ -354,7 +254,7 @@ class ReferenceCore:
         # -- Algorithm 1 ---------------------------------------------------------------------
         x_h = 0.0 if self.autonomous or h is None else self._h_com[0]
         if self.ramp_left > 0.0:  # back from a standstill: the lean ramps in, no 2-step sprint
-            x_h *= 1.0 - self.ramp_left / cfg.standstill.resume_ramp_s
+            x_h *= 1.0 - self.ramp_left / self.ramp_s
             self.ramp_left = max(0.0, self.ramp_left - self.dt)
         ev = hwr.step(transition, stance, self.dt, x_h)
         if ev is not None:
@@ -380,12 +280,63 @@ class ReferenceCore:
 
         # -- scaling, bilateral law, foothold -----------------------------------------------
         at_rest = self.autonomous and hwr.phase == Phase.DSP and self._at_rest()
-        out = self._outputs(tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition, at_rest)
+        stamp = tick * self.dt  # the robot's time, whatever clock ages the inputs
+        out = self._outputs(tick, stamp, y_h, yd_h, f_h_y, width_h, robot_ok, transition, at_rest)
         if out.events:
             events += out.events
         out.events = events
         self.last_tick = tick
         return out
+
+    # -- engagement ---------------------------------------------------------------------------
+    def engage(self, on: bool = True) -> str:
+        """An operator's engage (True) or disengage (False); returns the new state."""
+        return self.engagement.request(on)
+
+    def _detect(self):
+        feet = self._h_feet
+        return self.detector.update(feet[0][2], feet[1][2])
+
+    def _couple_now(self, fresh: bool, t: float) -> bool:
+        """Uncoupled tick: watch the pilot; couple it to the robot if now is a safe moment."""
+        eng = self.engagement
+        if fresh:
+            self._detect()
+        h = self.human
+        pilot_fresh = h is not None and (t - self.human_t) <= self.stale_timeout
+        robot_known = self.robot is not None and (t - self.robot_t) <= self.stale_timeout
+        eng.watch(pilot_fresh and self.detector.phase == Phase.DSP, self.dt)
+        if h is None or not eng.safe_to_couple(pilot_fresh, robot_known, self._h_vel):
+            return False
+        self._couple()
+        eng.coupled_now()
+        return True
+
+    def _couple(self) -> None:
+        """Start walking from where the robot stands: the HWR at rest over its stance (as at
+        a lockstep start), the origin on the robot's CoM with the pilot's lateral offset
+        taken out, the pilot's lean ramped in and its lateral velocity blended in."""
+        kept = (
+            self.human, self.human_t, self._h_com, self._h_vel, self._h_feet,
+            self.robot, self.robot_t, self._r_com, self._r_vel, self._r_feet,
+        )  # fmt: skip
+        step_index, stance = self.hwr.step_index, self.detector.stance
+        self.reset()
+        (
+            self.human, self.human_t, self._h_com, self._h_vel, self._h_feet,
+            self.robot, self.robot_t, self._r_com, self._r_vel, self._r_feet,
+        ) = kept  # fmt: skip
+        self.hwr.step_index = step_index  # step indices stay new for the controller
+        self.hwr.stance = stance
+        if self.robot is not None:
+            self.origin = (self._r_com[0], self._r_com[1] - self.scaling.pos(self._h_com[1]))
+        ec = self.cfg.engage
+        self.ramp_left = ec.ramp_s  # the standstill's resume ramp, with its own length
+        self.ramp_s = ec.ramp_s
+        if ec.blend_s > 0.0:
+            self.blend_dy, self.blend_dyd = 0.0, -self._h_vel[1]
+            self.blend_left = self.blend_s = ec.blend_s
+            self.prev_y = (self._h_com[1], 0.0)
 
     # -- pieces ---------------------------------------------------------------------------------
     def _update_fit(self, h: HumanState | None, fresh: bool, stance: int, transition: int) -> None:
@@ -463,8 +414,8 @@ class ReferenceCore:
             y_eq, yd_eq, _ = self._frontal_model_output()
             self.blend_dy = y_eq - float(h.com_pos[1])
             self.blend_dyd = yd_eq - float(h.com_vel[1])
-            self.blend_left = self.cfg.standstill.resume_blend_s
-        self.ramp_left = self.cfg.standstill.resume_ramp_s
+            self.blend_left = self.blend_s = self.cfg.standstill.resume_blend_s
+        self.ramp_left = self.ramp_s = self.cfg.standstill.resume_ramp_s
         self.frontal.active = False
 
     def _at_rest(self) -> bool:
@@ -528,17 +479,17 @@ class ReferenceCore:
             self.y_hold = None
             self.blend_dy = prev[0] - y_h
             self.blend_dyd = prev[1] - yd_h
-            self.blend_left = ss.resume_blend_s
+            self.blend_left = self.blend_s = ss.resume_blend_s
         elif prev is not None and self.blend_left <= 0.0 and abs(y_h - prev[0]) > ss.pilot_jump_m:
             # no body moves this far in a tick: a glitch or a reset of the pilot's data.
             # Count it and blend from where the reference was, as after a standstill.
             self.pilot_jumps += 1
             self.blend_dy = prev[0] - y_h
             self.blend_dyd = prev[1] - yd_h
-            self.blend_left = ss.resume_blend_s
+            self.blend_left = self.blend_s = ss.resume_blend_s
             self.jump_event = True
         if self.blend_left > 0.0:
-            w = self.blend_left / ss.resume_blend_s
+            w = self.blend_left / self.blend_s
             y_h += w * self.blend_dy
             yd_h += w * self.blend_dyd
             self.blend_left = max(0.0, self.blend_left - self.dt)

@@ -9,10 +9,19 @@ simulated time and brings the robot to rest, and a HumanState of the current tic
 it back in step. A missing RobotState is waited for (the robot side owns time).
 
 realtime: paced at 1/dt; each tick takes the newest HumanState and RobotState (or none),
-the core holds the last ones and declares the pilot stale after 50 ms without data.
+the core holds the last ones and declares the pilot stale after 50 ms without data. The
+inputs are aged on this process's monotonic clock; the outputs are stamped on the robot's
+time: the newest RobotState's tick plus the ticks elapsed since it arrived (before the
+first RobotState, this node's own tick count). See docs/architecture.md, "Time".
 
-ctl ops: reset {tick}, standstill {on}, info. Events: step_start, touchdown, pilot_stale,
-pilot_resumed (from the core), fault (lockstep timeouts, from the inputs).
+Engagement (services/reference/engagement.py): the robot stands until `engage`; the
+launcher's `run` sends it before the clocks start. In lockstep the wait for the first
+HumanState answers control requests, so an engage sent then takes effect from tick 0.
+
+ctl ops: engage {on}, disengage, reset {tick}, standstill {on}, info. Events: engage,
+step_start, touchdown, pilot_stale, pilot_resumed (from the core), fault (lockstep
+timeouts, from the inputs). Health counters: ``engagement`` (0 standby, 1 engaging,
+2 engaged, 3 disengaging).
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ from common.node import LockstepTimeout, Node, Pacer
 
 from .config import ReferenceConfig
 from .core import ReferenceCore, ReferenceOutput
+from .engagement import STATE_CODE
 
 
 class ReferenceNode(Node):
@@ -50,11 +60,12 @@ class ReferenceNode(Node):
 
     # -- loop -------------------------------------------------------------------------
     def _publish(self, out: ReferenceOutput) -> None:
-        self.ref_pub.put(out.reference)
+        if out.reference is not None:  # None: standby before the robot's state is known
+            self.ref_pub.put(out.reference)
         self.haptic_pub.put(out.haptic)
-        ref = out.reference
+        stamp = out.haptic
         for kind, payload in out.events:
-            self.event(kind, tick=ref.tick, t=ref.t, **payload)
+            self.event(kind, tick=stamp.tick, t=stamp.t, **payload)
             if kind == "pilot_stale":
                 self.set_state("degraded")
             elif kind == "pilot_resumed" and self.state == "degraded":
@@ -69,17 +80,33 @@ class ReferenceNode(Node):
             self.pilot_lost = False  # back in step: wait for the pilot again from k + 1
             self.count("pilot_recovered")
             return msg
-        timeout = None  # timing.lockstep_timeout_s
         if self.human_in.received == 0:
-            timeout = self.cfg.lockstep.startup_timeout_s
+            return self._first_human(tick)
         try:
-            return self.human_in.wait_for(tick, timeout=timeout)
+            return self.human_in.wait_for(tick)  # timing.lockstep_timeout_s
         except LockstepTimeout:
             if self.stopping.is_set():
                 raise
             self.pilot_lost = True
             self.count("pilot_lost")
             return None
+
+    def _first_human(self, tick: int) -> HumanState | None:
+        """Lockstep start: wait for the pilot's first HumanState while answering control
+        requests (an engage sent before the clocks start must not wait for tick 0)."""
+        end = time.monotonic() + self.cfg.lockstep.startup_timeout_s
+        while not self.stopping.is_set():
+            msg = self.human_in.poll_for(tick)
+            if msg is not None:
+                return msg
+            self.process_control()
+            if time.monotonic() > end:
+                self.pilot_lost = True
+                self.count("pilot_lost")
+                self.fault("lockstep_timeout", key=self.human_in.key, tick=tick)
+                return None
+            self.stopping.wait(0.0005)
+        raise LockstepTimeout(self.human_in.key, tick, 0.0)
 
     def loop_lockstep(self) -> None:
         clock = time.perf_counter
@@ -107,15 +134,22 @@ class ReferenceNode(Node):
 
     def loop_realtime(self) -> None:
         clock = time.perf_counter
-        pacer = Pacer(self.cfg.timing.dt)
+        dt = self.cfg.timing.dt
+        pacer = Pacer(dt)
         start = time.monotonic()
+        robot_tick, robot_at = 0, None  # the newest RobotState's tick, when it arrived
         while not self.stopping.is_set():
             self.process_control()
             pacer.wait()
             t0 = clock()
+            now = time.monotonic()
             human = self.human_in.poll()
             robot = self.robot_in.poll()
-            out = self.core.step(human, robot, self.tick, time.monotonic() - start)
+            if robot is not None:
+                robot_tick, robot_at = robot.tick, now
+            # stamped on the robot's time (the sim's tick), aged on this clock
+            tick = self.tick if robot_at is None else robot_tick + int((now - robot_at) / dt)
+            out = self.core.step(human, robot, tick, now - start)
             self.record_tick(clock() - t0)
             self._publish(out)
             self.tick += 1
@@ -124,8 +158,17 @@ class ReferenceNode(Node):
     # -- control ------------------------------------------------------------------------
     def handle_control(self, op: str, args: dict) -> dict:
         core = self.core
+        if op in ("engage", "disengage"):
+            on = op == "engage" and bool(args.get("on", True))
+            before = core.engagement.state
+            state = core.engage(on)
+            if state != before:
+                self.event("engage", tick=self.tick, state=state, requested=on)
+            return {"engagement": state}
         if op == "reset":
             core.reset()
+            core.engagement.reset()  # a reset reference stands until engaged again
+            core.standby.target = None
             self.tick = int(args.get("tick", 0))
             self.pilot_lost = False
             self.event("reset", tick=self.tick)
@@ -148,5 +191,12 @@ class ReferenceNode(Node):
                 "stale": core.stale,
                 "autonomous": core.autonomous,
                 "pilot_lost": self.pilot_lost,
+                "engagement": core.engagement.state,
             }
-        raise ValueError(f"unknown op {op!r}; allowed: reset, standstill, info, status")
+        raise ValueError(
+            f"unknown op {op!r}; allowed: engage, disengage, reset, standstill, info, status"
+        )
+
+    def health_message(self):
+        self.counters["engagement"] = STATE_CODE[self.core.engagement.state]
+        return super().health_message()

@@ -1,0 +1,75 @@
+"""The reference while the pilot is not coupled (engagement standby / engaging): stand still.
+
+The robot is held standing where it is: CoM over the midpoint of its feet as they were
+when standby began (or where the last standstill ended), at rest, DSP, no new step index,
+so the controller never starts a step. No Reference at all until the robot's state is
+known (the controller then stands on its own); the haptic force is zero throughout.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from common.messages import HapticCommand, HapticFlags, Phase, Reference, ReferenceFlags
+
+from .output import ReferenceOutput
+
+if TYPE_CHECKING:
+    from .core import ReferenceCore
+
+
+class Standby:
+    def __init__(self) -> None:
+        self.target: tuple[float, float] | None = None  # world CoM x, y held
+
+    def hold_at(self, com_pos) -> None:
+        self.target = (float(com_pos[0]), float(com_pos[1]))
+
+    def output(self, core: ReferenceCore, tick: int, t: float) -> ReferenceOutput:
+        stale = core.human is None or (t - core.human_t) > core.stale_timeout
+        stamp = tick * core.dt
+        core.n_out += 1
+        haptic = HapticCommand(
+            seq=core.n_out,
+            tick=tick,
+            t=stamp,
+            limits=core.haptic_limits,
+            flags=HapticFlags.STALE if stale else 0,
+        )
+        if core.robot is None:
+            return ReferenceOutput(None, haptic)
+        if self.target is None:
+            feet = core._r_feet
+            self.target = (0.5 * (feet[0][0] + feet[1][0]), 0.5 * (feet[0][1] + feet[1][1]))
+        x, y = self.target
+        hwr = core.hwr
+        flags = ReferenceFlags.STANDSTILL | ReferenceFlags.STANDBY
+        if stale:
+            flags |= ReferenceFlags.PILOT_STALE
+        h_r = core.cfg.robot_model.lip_height
+        # hwr_state, hwr_target, com_pos, com_vel, cop, force_ff, foothold
+        v = np.array((hwr.x, 0.0, hwr.x_star, hwr.xd_star, x, y, h_r, 0, 0, 0, x, y, 0, 0, x, y))
+        v.flags.writeable = False
+        ref = Reference(
+            seq=core.n_out,
+            tick=tick,
+            t=stamp,
+            phase=Phase.DSP,
+            stance=hwr.stance,
+            s=1.0,
+            step_index=hwr.step_index,
+            hwr_state=v[0:2],
+            hwr_target=v[2:4],
+            com_pos=v[4:7],
+            com_vel=v[7:10],
+            cop=v[10:12],
+            force_ff=v[12:14],
+            foothold=v[14:16],
+            t_ssp=core.t_ssp_est,
+            t_dsp=core.t_dsp_est,
+            z_cl=core.z_cl_est,
+            flags=flags,
+        )
+        return ReferenceOutput(ref, haptic)
