@@ -12,7 +12,7 @@ from common.messages import Event, HapticCommand, Reference, ReferenceFlags, Rob
 from common.node import Node, alive_services, control
 from services.reference.config import ReferenceConfig
 from services.reference.node import ReferenceNode
-from tests.reference_helpers import walking_core
+from tests.reference_helpers import walking_config, walking_core
 from tests.test_reference_core import ScriptedPilot
 
 pytestmark = pytest.mark.timeout(120)
@@ -47,7 +47,7 @@ def robot_state(tick: int, x: float) -> RobotState:
 
 
 def test_lockstep_publishes_every_tick_and_matches_the_core(make_cfg):
-    cfg = make_cfg(ReferenceConfig)
+    cfg = walking_config(make_cfg(ReferenceConfig))
     node = ReferenceNode(cfg)
     drv = Driver(make_cfg(ServiceConfig))
     pilot = ScriptedPilot(x_h=0.1)
@@ -93,7 +93,7 @@ def test_lockstep_publishes_every_tick_and_matches_the_core(make_cfg):
 
 
 def test_realtime_stale_pilot_raises_events_and_resumes(make_cfg):
-    cfg = make_cfg(ReferenceConfig)
+    cfg = walking_config(make_cfg(ReferenceConfig))
     cfg.timing.mode = "realtime"
     node = ReferenceNode(cfg)
     drv = Driver(make_cfg(ServiceConfig))
@@ -136,7 +136,7 @@ def test_realtime_stale_pilot_raises_events_and_resumes(make_cfg):
 
 
 def test_lockstep_pilot_lost_goes_on_with_the_robot_and_recovers(make_cfg):
-    cfg = make_cfg(ReferenceConfig)
+    cfg = walking_config(make_cfg(ReferenceConfig))
     cfg.timing.lockstep_timeout_s = 0.3
     node = ReferenceNode(cfg)
     drv = Driver(make_cfg(ServiceConfig))
