@@ -9,6 +9,8 @@ import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import PackageNotFoundError, version
 
+from deploy import router
+
 SERVICES = ("hmi_gateway", "reference", "controller", "sim", "pilot", "recorder")
 
 # Subcommands defined in other modules: name -> (module, help). Each module has
@@ -39,8 +41,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--version", action="version", version=f"telelocomotion {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    p_router = sub.add_parser("router", help="run a Zenoh router", add_help=False)
-    p_router.add_argument("rest", nargs=argparse.REMAINDER)
+    p_router = sub.add_parser("router", help="run a Zenoh router (discovery only)")
+    router.add_arguments(p_router)
     p_service = sub.add_parser("service", help="run one service: service NAME [ARGS]")
     p_service.add_argument("name", choices=SERVICES)
     p_service.add_argument("rest", nargs=argparse.REMAINDER, help="the service's own arguments")
@@ -60,9 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     if args.command == "router":
-        from deploy.router import main as router_main
-
-        return router_main(args.rest)
+        return router.run(args)
     if args.command == "service":
         sys.argv = [f"services.{args.name}", *args.rest]
         try:

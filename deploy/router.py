@@ -11,15 +11,23 @@ from collections.abc import Sequence
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="telelocomotion router", description=__doc__)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--listen",
         action="append",
         help=f"endpoint to listen on (repeatable; default {DEFAULT_LISTEN}; "
         "use tcp/0.0.0.0:7447 across hosts)",
     )
-    args = parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="telelocomotion router", description=__doc__)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Listen until SIGTERM or SIGINT; exit 0 then (1: cannot listen, 2: config error)."""
     from common.config import ConfigError, ServiceConfig, load
     from common.node import open_router, stop_with_parent
 
