@@ -779,6 +779,13 @@ class Node:
         except config_mod.ConfigError as exc:
             print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
             return 2
+        if args.print_config:
+            sys.stdout.write(
+                config_mod.dumps_toml(
+                    config_mod.to_dict(cfg), header=f"resolved config of {cls.SERVICE}"
+                )
+            )
+            return 0
         # Before any thread exists, so that all (Zenoh's too) inherit placement and policy.
         pin_cpus(cfg.timing.cpus, cls.SERVICE)
         try:
@@ -928,6 +935,11 @@ def service_argparser(service: str) -> argparse.ArgumentParser:
         "--set", action="append", default=[], metavar="KEY=VALUE", help="config override"
     )
     parser.add_argument("--log-level", default="info")
+    parser.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved config (defaults <- file <- env <- overrides) as TOML, exit",
+    )
     return parser
 
 
