@@ -27,7 +27,7 @@ import struct
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import msgpack
@@ -943,7 +943,13 @@ def service_argparser(service: str) -> argparse.ArgumentParser:
     return parser
 
 
-def load_service_config(cfg_cls: type[ServiceConfig], args: argparse.Namespace) -> Any:
+def load_service_config(
+    cfg_cls: type[ServiceConfig],
+    args: argparse.Namespace,
+    env: Mapping[str, str] | None = None,
+) -> Any:
+    """The config a service process builds from its arguments (and ``env``, default
+    os.environ); the launcher calls it too, to validate and record what each service gets."""
     overrides = list(args.set)
     if args.robot:
         overrides.append(f"robot={json.dumps(args.robot)}")
@@ -953,7 +959,7 @@ def load_service_config(cfg_cls: type[ServiceConfig], args: argparse.Namespace) 
         overrides.append(f"zenoh.connect={json.dumps(args.connect)}")
     if args.listen:
         overrides.append(f"zenoh.listen={json.dumps(args.listen)}")
-    return config_mod.load(cfg_cls, args.config, overrides)
+    return config_mod.load(cfg_cls, args.config, overrides, env=env)
 
 
 def control(

@@ -3,6 +3,12 @@
 # exercised on machines without Docker. ${VAR:-default} is interpolated as Compose does.
 # CPU placement: the robot side (sim, controller) on TL_CPUS_ROBOT, the human side
 # (reference, gateway, pilot) and the recorder on TL_CPUS_HUMAN; "[]" leaves a side to the OS.
+# The HMI link: TL_CODEC (tele-v1 | tello-hmi) and TL_CHECKSUM (clean | legacy, the
+# tello-hmi reply variant) for the gateway and the pilot alike; TL_HMI_PORT the gateway's
+# UDP port (and the pilot's target); TL_CRIO_ADDR the one address the gateway accepts
+# packets from (the pilot binds it); TL_HMI_BIND the gateway's bind address.
+# Per-service settings of `telelocomotion run|up --set SERVICE.KEY=VALUE` (or --config
+# FILE.toml) are appended to that service's command as `--set KEY=VALUE` (deploy/settings.py).
 # Scheduling: every service runs SCHED_FIFO at TL_RT_PRIORITY (one priority for all, so
 # that none preempts another; 0 = the normal policy). Containers need SYS_NICE for it.
 #
@@ -77,6 +83,8 @@ services:
       --set udp.bind_port=${TL_HMI_PORT:-54003}
       --set udp.bind_host="${TL_HMI_BIND:-0.0.0.0}"
       --set 'udp.allow=["${TL_CRIO_ADDR:-127.0.0.1}"]'
+      --set codec.name="${TL_CODEC:-tele-v1}"
+      --set codec.checksum="${TL_CHECKSUM:-clean}"
 
   pilot:
     <<: *service
@@ -91,4 +99,6 @@ services:
       --set udp.gateway_port=${TL_HMI_PORT:-54003}
       --set udp.gateway_host="${TL_HMI_HOST:-127.0.0.1}"
       --set udp.bind_host="${TL_CRIO_ADDR:-127.0.0.1}"
+      --set codec.name="${TL_CODEC:-tele-v1}"
+      --set codec.checksum="${TL_CHECKSUM:-clean}"
       --set timing.wait_for_start=${TL_WAIT_FOR_START:-false}

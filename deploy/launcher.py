@@ -3,6 +3,11 @@
 It starts the router and every service of deploy/compose.yaml as its own process,
 waits for every liveliness token, starts the lockstep clocks, follows the run,
 stops everything in order (also on Ctrl-C), and writes the run folder.
+
+Per-service settings (``--set SERVICE.KEY=VALUE``, ``--config FILE.toml``; see
+deploy/settings.py) are validated with the one config loader before anything starts,
+and every run folder records what each service ran with: ``config/<service>.toml`` and
+``run.json`` (git commit, seeds, command line, mode).
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from deploy import settings as settings_mod
 from deploy.compose import ServiceSpec, load_compose
+from deploy.settings import SettingsError
 
 ROOT = Path(__file__).resolve().parents[1]
 STACK_FILE = ROOT / "runs" / ".stack.json"
@@ -49,6 +56,10 @@ def wait_tcp(host: str, port: int, timeout: float) -> bool:
             return True
         time.sleep(0.05)
     return False
+
+
+class StartError(RuntimeError):
+    """The stack did not come up: a service died while starting, or a token never came."""
 
 
 @dataclass
@@ -152,6 +163,147 @@ class Stack:
         return "\n".join(text[-lines:])
 
 
+def wait_for_liveliness(
+    stack: Stack,
+    watch: Any,
+    wanted: set[str],
+    timeout: float,
+    stop: threading.Event | None = None,
+    poll_s: float = 0.05,
+) -> None:
+    """Return once every service in ``wanted`` has its liveliness token (``watch.update()``
+    gives the set alive now). Raises StartError when one of the stack's processes exits
+    first (with its log tail), at ``timeout`` (naming the missing), or when ``stop`` is set.
+    Used by `run` and `up` alike."""
+    end = time.monotonic() + timeout
+    while True:
+        dead = stack.dead()  # first: a token can outlive its process for a moment
+        if dead:
+            name = dead[0]
+            code = stack.procs[name].returncode
+            raise StartError(
+                f"{name} exited (code {code}) while starting; the end of "
+                f"{stack.procs[name].log_path}:\n{stack.log_tail(name)}"
+            )
+        if wanted <= watch.update():
+            return
+        if stop is not None and stop.is_set():
+            raise StartError("interrupted while starting")
+        if time.monotonic() > end:
+            missing = sorted(wanted - watch.alive)
+            raise StartError(f"no liveliness from {missing} within {timeout:.0f} s")
+        time.sleep(poll_s)
+
+
+# ----------------------------------------------------------------------------------------
+# Settings and the run record
+# ----------------------------------------------------------------------------------------
+def compose_env(launcher: Mapping[str, str], base: Mapping[str, str] | None = None) -> dict:
+    """The variables compose.yaml is interpolated with: the caller's TL_* environment (as
+    `docker compose` would see it), then the launcher's own (ports, paths, mode) on top."""
+    base = os.environ if base is None else base
+    return {**{k: v for k, v in base.items() if k.startswith("TL_")}, **launcher}
+
+
+@dataclass
+class Plan:
+    """What a launch will run: the services' commands and the configs they will build."""
+
+    specs: list[ServiceSpec]
+    configs: dict[str, Any]
+    settings: list[tuple[str, str]]
+
+    @property
+    def robot(self) -> str:
+        return next(iter(self.configs.values())).robot if self.configs else "tello"
+
+
+def plan_stack(
+    env: Mapping[str, str],
+    profiles: set[str],
+    sets: Sequence[str] = (),
+    config_file: str | Path | None = None,
+) -> Plan:
+    """compose.yaml with the settings applied, every service's config resolved by the one
+    loader from the arguments and environment it will get. SettingsError before anything
+    has started when a setting cannot be used."""
+    settings = settings_mod.collect(sets, config_file)
+    specs = load_compose(env, profiles=profiles)
+    overrides = settings_mod.per_service(settings, [s.name for s in specs])
+    specs = settings_mod.apply(specs, overrides)
+    configs = settings_mod.resolve_all(specs)
+    return Plan(specs, configs, settings)
+
+
+def git_commit(root: Path = ROOT) -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def git_dirty(root: Path = ROOT) -> bool | None:
+    try:
+        out = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root, capture_output=True, text=True, timeout=10,
+        )  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return bool(out.stdout.strip()) if out.returncode == 0 else None
+
+
+def write_run_record(
+    out: Path,
+    plan: Plan,
+    mode: str,
+    command: Sequence[str] | None = None,
+    **extra: Any,
+) -> None:
+    """``config/<service>.toml`` (each service's resolved config) and ``run.json``."""
+    from common.config import dumps_toml, to_dict
+
+    cfg_dir = out / "config"
+    cfg_dir.mkdir(parents=True, exist_ok=True)
+    for name, cfg in plan.configs.items():
+        (cfg_dir / f"{name}.toml").write_text(
+            dumps_toml(to_dict(cfg), header=f"resolved config of {name} for this run")
+        )
+    record = {
+        "git_commit": git_commit(),
+        "git_dirty": git_dirty(),
+        "mode": mode,
+        **extra,
+        "seeds": {name: cfg.seed for name, cfg in plan.configs.items()},
+        "command": list(sys.argv if command is None else command),
+        "settings": [f"{svc}.{ov}" for svc, ov in plan.settings],
+        "services": {s.name: list(s.argv) for s in plan.specs},
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    (out / "run.json").write_text(json.dumps(record, indent=1))
+
+
+def add_settings_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="SERVICE.KEY=VALUE",
+        help="a setting of one service (repeatable), e.g. hmi_gateway.codec.name=tello-hmi; "
+        "all.KEY=VALUE for a table every service has (timing, record, ...)",
+    )
+    p.add_argument(
+        "--config",
+        dest="config_file",
+        metavar="FILE.toml",
+        help="settings file: one table per service, e.g. [hmi_gateway.codec] name = 'tello-hmi'",
+    )
+
+
 # ----------------------------------------------------------------------------------------
 # run
 # ----------------------------------------------------------------------------------------
@@ -163,6 +315,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=0.0, help="wall-clock limit [s] (0: auto)")
     p.add_argument("--start-timeout", type=float, default=90.0, help="wait for liveliness [s]")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    add_settings_arguments(p)
 
 
 @dataclass
@@ -177,13 +330,15 @@ class RunResult:
 
 
 def stack_priority(specs: Sequence[ServiceSpec]) -> int:
-    """The recorder's ``timing.rt_priority`` in compose.yaml (0 if it sets none)."""
+    """The recorder's ``timing.rt_priority`` in compose.yaml (0 if it sets none; the last
+    one counts, as in the loader)."""
+    priority = 0
     for spec in specs:
         if spec.name == "recorder":
             for arg in spec.argv:
                 if arg.startswith("timing.rt_priority="):
-                    return int(arg.split("=", 1)[1])
-    return 0
+                    priority = int(arg.split("=", 1)[1])
+    return priority
 
 
 def run_stack(
@@ -195,8 +350,16 @@ def run_stack(
     progress: bool = True,
     extra_env: Mapping[str, str] | None = None,
     death_grace_s: float = 7.0,  # > two lockstep timeouts: the fault chain settles
+    sets: Sequence[str] = (),
+    config_file: str | Path | None = None,
+    command: Sequence[str] | None = None,
+    header: str | None = None,
 ) -> RunResult:
     """Run one scenario with the whole distributed stack; returns what happened.
+
+    ``sets`` (``SERVICE.KEY=VALUE``) and ``config_file`` are per-service settings
+    (deploy/settings.py); a bad one raises SettingsError before anything starts.
+    ``header`` is printed once they are valid.
 
     The launcher watches the run at the stack's SCHED_FIFO level (the recorder's in
     compose.yaml): under the normal policy a stack that keeps both CPUs busy at SCHED_FIFO
@@ -206,23 +369,29 @@ def run_stack(
     from common.messages import Event, Health, RobotState
     from common.node import LivelinessWatch, Node, control, rt_scheduling
 
-    out.mkdir(parents=True, exist_ok=True)
     router_port = free_port()
     hmi_port = free_port(socket.SOCK_DGRAM)
     router = f"tcp/127.0.0.1:{router_port}"
-    env = {
-        "TL_ROUTER": router,
-        "TL_ROUTER_LISTEN": router,
-        "TL_HMI_PORT": str(hmi_port),
-        "TL_HMI_BIND": "127.0.0.1",
-        "TL_OUT": str(out),
-        "TL_SCENARIO": scenario,
-        "TL_MODE": mode,
-        "TL_WAIT_FOR_START": "true",
-        **(extra_env or {}),
-    }
-    specs = load_compose(env, profiles={"pilot"})
-    scheduling = rt_scheduling(stack_priority(specs), "launcher")
+    env = compose_env(
+        {
+            "TL_ROUTER": router,
+            "TL_ROUTER_LISTEN": router,
+            "TL_HMI_PORT": str(hmi_port),
+            "TL_HMI_BIND": "127.0.0.1",
+            "TL_OUT": str(out),
+            "TL_SCENARIO": scenario,
+            "TL_MODE": mode,
+            "TL_WAIT_FOR_START": "true",
+            **(extra_env or {}),
+        }
+    )
+    plan = plan_stack(env, {"pilot"}, sets, config_file)  # SettingsError: nothing started
+    specs = plan.specs
+    out.mkdir(parents=True, exist_ok=True)
+    write_run_record(out, plan, mode, command, scenario=scenario, kind="run")
+    if header:
+        print(header, flush=True)
+    scheduling = rt_scheduling(plan.configs["recorder"].timing.rt_priority, "launcher")
     scheduling.__enter__()  # left in the finally below, after the stack has stopped
     stack = Stack(env, out / "logs")
     stop = threading.Event()
@@ -239,7 +408,7 @@ def run_stack(
         stack.start(router_spec)
         if not wait_tcp("127.0.0.1", router_port, 15.0):
             raise RuntimeError(f"router did not listen on {router}:\n{stack.log_tail('router')}")
-        cfg = ServiceConfig(zenoh=ZenohConfig(connect=[router]))
+        cfg = ServiceConfig(robot=plan.robot, zenoh=ZenohConfig(connect=[router]))
         node = Node("launcher", cfg)
         watch = LivelinessWatch(node.session, node.keys)
         ev_in = node.fifo_input(node.keys.events, Event, capacity=65536)
@@ -248,21 +417,13 @@ def run_stack(
         services = [s for s in specs if s.name != "router"]
         for spec in services:
             stack.start(spec)
-        wanted = {s.name for s in services}
-        end = time.monotonic() + start_timeout
-        while not wanted <= watch.update():
-            dead = stack.dead()
-            if dead:
-                raise RuntimeError(f"{dead[0]} exited while starting:\n{stack.log_tail(dead[0])}")
-            if time.monotonic() > end or stop.is_set():
-                missing = sorted(wanted - watch.alive)
-                raise RuntimeError(f"no liveliness from {missing} within {start_timeout:.0f} s")
-            time.sleep(0.05)
+        wait_for_liveliness(stack, watch, {s.name for s in services}, start_timeout, stop)
         time.sleep(1.0)  # peer-to-peer links form after liveliness (gossip): let them settle
         for name in CLOCK_SOURCES:
             reply = control(node.session, node.keys, name, "start", timeout=5.0)
             if not reply.get("ok"):
                 raise RuntimeError(f"{name} did not start: {reply}")
+        # (engage: the place for the operator's `ctl reference engage`, after the clocks.)
         node.set_state("active")
         t_run = time.monotonic()
         health: dict[str, Any] = {}
@@ -361,15 +522,21 @@ def _print_progress(state: Any, x0: float | None, wall: float, health: dict, dt:
 
 def run_main(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/{Path(args.scenario).stem}")
-    print(f"telelocomotion run: scenario {args.scenario}, {args.mode}, writing {out}/")
-    result = run_stack(
-        args.scenario,
-        args.mode,
-        out,
-        timeout=args.timeout,
-        start_timeout=args.start_timeout,
-        progress=not args.quiet,
-    )
+    try:
+        result = run_stack(
+            args.scenario,
+            args.mode,
+            out,
+            timeout=args.timeout,
+            start_timeout=args.start_timeout,
+            progress=not args.quiet,
+            sets=args.sets,
+            config_file=args.config_file,
+            header=f"telelocomotion run: scenario {args.scenario}, {args.mode}, writing {out}/",
+        )
+    except SettingsError as exc:
+        print(f"telelocomotion run: {exc}", file=sys.stderr)
+        return 2
     print(
         f"run ended: {result.reason} (wall {result.wall_time_s:.1f} s); exit codes "
         + ", ".join(f"{k}={v}" for k, v in result.exit_codes.items())
@@ -407,33 +574,96 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="step-in-place")
     p.add_argument("--out", default="runs/up")
     p.add_argument("--router", default="tcp/127.0.0.1:7447")
+    p.add_argument(
+        "--start-timeout",
+        type=float,
+        default=90.0,
+        help="each service must show its liveliness token within this [s], or `up` fails",
+    )
+    add_settings_arguments(p)
 
 
 def up_main(args: argparse.Namespace) -> int:
+    """Start the stack and leave it running; fail loudly (non-zero, the dead service's log
+    tail, nothing left running) unless every service's liveliness token appears."""
     if STACK_FILE.exists():
         print(f"a stack is already up ({STACK_FILE}); `telelocomotion down` first", file=sys.stderr)
         return 1
-    env = {
-        "TL_ROUTER": args.router,
-        "TL_ROUTER_LISTEN": args.router,
-        "TL_OUT": args.out,
-        "TL_SCENARIO": args.scenario,
-        "TL_MODE": args.mode,
-        "TL_WAIT_FOR_START": "false",
+    env = compose_env(
+        {
+            "TL_ROUTER": args.router,
+            "TL_ROUTER_LISTEN": args.router,
+            "TL_OUT": args.out,
+            "TL_SCENARIO": args.scenario,
+            "TL_MODE": args.mode,
+            "TL_WAIT_FOR_START": "false",
+        }
+    )
+    try:
+        plan = plan_stack(env, {"pilot"} if args.pilot else set(), args.sets, args.config_file)
+    except SettingsError as exc:
+        print(f"telelocomotion up: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_run_record(out, plan, args.mode, scenario=args.scenario, kind="up", pilot=args.pilot)
+    stack = Stack(env, out / "logs", bound_to_launcher=False)
+    stop = threading.Event()
+    previous = {
+        sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)
     }
-    specs = load_compose(env, profiles={"pilot"} if args.pilot else set())
-    stack = Stack(env, Path(args.out) / "logs", bound_to_launcher=False)
-    pids = {}
-    for spec in specs:
-        proc = stack.start(spec)
-        pids[spec.name] = proc.popen.pid
-        if spec.name == "router":
-            host, port = args.router.split("/", 1)[1].rsplit(":", 1)
-            wait_tcp(host, int(port), 15.0)
+    session = watch = None
+    try:
+        router_spec = next(s for s in plan.specs if s.name == "router")
+        stack.start(router_spec)
+        host, port = args.router.split("/", 1)[1].rsplit(":", 1)
+        host = "127.0.0.1" if host in ("0.0.0.0", "[::]", "::") else host
+        if not wait_tcp(host, int(port), 15.0):
+            dead = stack.dead()
+            raise StartError(
+                f"router {'exited' if dead else 'did not listen'} on {args.router}; the end of "
+                f"{stack.procs['router'].log_path}:\n{stack.log_tail('router')}"
+            )
+        from common.config import ZenohConfig
+        from common.keys import Keys
+        from common.node import LivelinessWatch, open_session
+
+        session = open_session(ZenohConfig(connect=[f"tcp/{host}:{port}"]))
+        watch = LivelinessWatch(session, Keys(plan.robot))
+        services = [s for s in plan.specs if s.name != "router"]
+        for spec in services:
+            stack.start(spec)
+        wanted = {s.name for s in services}
+        wait_for_liveliness(stack, watch, wanted, args.start_timeout, stop)
+        # A service that fails right after declaring its token: give it a moment to show.
+        settle = time.monotonic() + 1.0
+        while time.monotonic() < settle:
+            wait_for_liveliness(stack, watch, wanted, args.start_timeout, stop)
+            time.sleep(0.1)
+    except (StartError, OSError, ValueError) as exc:
+        print(f"telelocomotion up: {exc}", file=sys.stderr)
+        codes = stack.stop()
+        print(
+            "up: stopped what had started ("
+            + ", ".join(f"{k}={v}" for k, v in codes.items())
+            + f"); logs in {out}/logs",
+            file=sys.stderr,
+        )
+        return 1
+    finally:
+        if watch is not None:
+            with contextlib.suppress(Exception):
+                watch.undeclare()
+        if session is not None:
+            with contextlib.suppress(Exception):
+                session.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    pids = {name: p.popen.pid for name, p in stack.procs.items()}
     STACK_FILE.parent.mkdir(parents=True, exist_ok=True)
     STACK_FILE.write_text(json.dumps({"pids": pids, "router": args.router}))
     print(
-        f"up: {', '.join(pids)} (logs in {args.out}/logs); `telelocomotion status`, "
+        f"up: {', '.join(pids)} are alive (logs in {out}/logs); `telelocomotion status`, "
         "`telelocomotion down`"
     )
     return 0
