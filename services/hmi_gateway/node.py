@@ -8,6 +8,7 @@ HapticCommand of that tick (timeout = fault). Realtime: reply at once with the l
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import socket
 import time
@@ -17,6 +18,7 @@ from common.node import LockstepTimeout, Node
 from services.hmi_gateway.config import HmiGatewayConfig
 from services.hmi_gateway.core import GatewayCore
 
+log = logging.getLogger("telelocomotion.hmi_gateway")
 _MAX_DATAGRAM = 2048  # larger than any valid packet; a longer one is truncated -> "size"
 
 
@@ -50,6 +52,10 @@ class HmiGatewayNode(Node):
         self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
         self.sock.settimeout(cfg.udp.recv_timeout_s)
         self.address = self.sock.getsockname()  # (host, port) actually bound
+        log.info(
+            "UDP %s:%d, accepting %s, codec %s (checksum %s)",
+            *self.address[:2], ", ".join(cfg.udp.allow), cfg.codec.name, cfg.codec.checksum,
+        )  # fmt: skip
         self.peer: tuple | None = None  # the cRIO's address (last valid packet)
         self.link_ok = False  # no packet yet: the watchdog starts at the first one
         self._ever_linked = False
