@@ -350,3 +350,78 @@ def test_router_subcommand_listens_and_stops_on_sigterm_with_exit_0() -> None:
     out = proc.stdout.read()
     assert code == 0, out
     assert f"listening on tcp/127.0.0.1:{port}" in out
+
+
+# ----------------------------------------------------------------------------------------
+# end to end (slow): a whole run with settings; `up` that fails loudly
+# ----------------------------------------------------------------------------------------
+def _cmdlines_with(text: str) -> list[int]:
+    out = []
+    for p in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if text.encode() in p.read_bytes():
+                out.append(int(p.parent.name))
+        except OSError:
+            continue
+    return out
+
+
+@pytest.mark.slow
+def test_run_stand_with_the_tello_hmi_codec_set_per_service(tmp_path) -> None:
+    from common.recording import read_records
+
+    out = tmp_path / "stand"
+    cmd = [sys.executable, "-m", "deploy.cli", "run", "--scenario", "stand", "--out", str(out),
+           "--quiet", "--set", "hmi_gateway.codec.name=tello-hmi",
+           "--set", "pilot.codec.name=tello-hmi"]  # fmt: skip
+    t0 = time.monotonic()
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    wall = time.monotonic() - t0
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["end_reason"] == "done" and not metrics["fell"]
+    assert metrics["packets_rejected"]["total"] == 0, metrics["packets_rejected"]
+    log = (out / "logs" / "hmi_gateway.log").read_text()
+    assert "codec tello-hmi" in log, log
+    health = [r.data for r in read_records(out / "session.mcap") if r.kind == "Health"]
+    gateway = [h for h in health if h["service"] == "hmi_gateway"][-1]["counters"]
+    assert gateway["packets_accepted"] > 5000 and not gateway.get("packets_rejected"), gateway
+    # The run record: what every service ran with.
+    g = tomllib.loads((out / "config" / "hmi_gateway.toml").read_text())
+    p = tomllib.loads((out / "config" / "pilot.toml").read_text())
+    assert g["codec"]["name"] == p["codec"]["name"] == "tello-hmi"
+    assert tomllib.loads((out / "config" / "sim.toml").read_text()).get("codec") is None
+    run = json.loads((out / "run.json").read_text())
+    assert run["mode"] == "lockstep" and run["scenario"] == "stand"
+    assert run["command"][1:] == cmd[3:]
+    assert set(run["seeds"]) == set(st.SERVICE_CONFIGS)
+    print(f"tello-hmi stand run: {wall:.1f} s wall")
+
+
+@pytest.mark.slow
+def test_up_fails_loudly_when_a_service_dies_while_starting(tmp_path) -> None:
+    """A gateway told to bind an address this machine does not have (TEST-NET-1, a
+    valid string, so it passes validation) exits at start: `up` must say so, show its
+    log, stop everything it started and leave no stack behind."""
+    from deploy.launcher import STACK_FILE
+    from tests.conftest import free_port
+
+    if STACK_FILE.exists():
+        pytest.skip(f"a stack is up in this checkout ({STACK_FILE})")
+    port = free_port()
+    out = tmp_path / "up"
+    proc = subprocess.run(
+        [sys.executable, "-m", "deploy.cli", "up", "--router", f"tcp/127.0.0.1:{port}",
+         "--out", str(out), "--start-timeout", "60",
+         "--set", "hmi_gateway.udp.bind_host=192.0.2.1", "--set", "all.timing.rt_priority=0"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "hmi_gateway exited (code 1) while starting" in proc.stderr, proc.stderr
+    assert "cannot start" in proc.stderr  # the tail of the gateway's own log
+    assert "stopped what had started" in proc.stderr
+    assert "are alive" not in proc.stdout
+    assert not STACK_FILE.exists()
+    assert not wait_tcp("127.0.0.1", port, 0.5), "the router is still up"
+    assert _cmdlines_with(str(out)) == [], "a service of the failed stack is still running"
+    assert (out / "config" / "hmi_gateway.toml").exists() and (out / "run.json").exists()
