@@ -202,7 +202,33 @@ def resolve_all(
             f"{g.name}/{g.checksum}; set both ends alike: --set hmi_gateway.codec.name=NAME "
             "--set pilot.codec.name=NAME (.checksum too), or TL_CODEC / TL_CHECKSUM"
         )
+    if "hmi_gateway" in configs and "pilot" in configs:
+        _check_link(configs["hmi_gateway"].udp, configs["pilot"].udp)
     return configs
+
+
+def _check_link(gateway: Any, pilot: Any) -> None:
+    """The pilot must reach the gateway's port from an address the gateway accepts."""
+    if gateway.bind_port and pilot.gateway_port != gateway.bind_port:
+        raise SettingsError(
+            f"the pilot would send to UDP port {pilot.gateway_port} but the gateway binds "
+            f"{gateway.bind_port}; set both (hmi_gateway.udp.bind_port, pilot.udp.gateway_port) "
+            "or TL_HMI_PORT"
+        )
+    hosts, pairs = set(), set()
+    for item in gateway.allow:  # as services/hmi_gateway/validate.py reads it
+        host, sep, port = item.rpartition(":")
+        if sep and port.isdigit():
+            pairs.add((host, int(port)))
+        else:
+            hosts.add(item)
+    source = (pilot.bind_host, pilot.bind_port)
+    if pilot.bind_host not in ("0.0.0.0", "") and not (pilot.bind_host in hosts or source in pairs):
+        raise SettingsError(
+            f"the gateway accepts packets from {gateway.allow} only, but the pilot sends from "
+            f"{pilot.bind_host}; set hmi_gateway.udp.allow and pilot.udp.bind_host alike, "
+            "or TL_CRIO_ADDR"
+        )
 
 
 def _wire(codec: Any) -> tuple[str, str]:

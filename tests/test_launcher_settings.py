@@ -166,6 +166,9 @@ def test_all_reaches_every_service_and_wins_over_compose() -> None:
         (["hmi_gateway.codec.name=tello-hmi"], ["pilot would speak codec tele-v1",
                                                 "expects tello-hmi"]),
         (["sim.robot=other"], ["disagree on the robot namespace"]),
+        (["pilot.udp.gateway_port=1"], ["send to UDP port 1", "gateway binds 50000"]),
+        (["hmi_gateway.udp.allow=['10.0.0.9']"], ["accepts packets from ['10.0.0.9'] only",
+                                                  "sends from 127.0.0.1"]),
     ],
 )  # fmt: skip
 def test_a_bad_setting_fails_in_one_line_naming_key_and_allowed(
@@ -210,8 +213,11 @@ def test_hmi_link_from_compose_variables() -> None:
     assert g.udp.allow == ["10.0.0.7"] and p.udp.bind_host == "10.0.0.7"
     assert g.udp.bind_port == 54010 and p.udp.gateway_port == 54010
     # ... and --set wins over compose.
-    plan = plan_stack(env, {"pilot"}, ["hmi_gateway.udp.allow=['10.0.0.8:5000']"])
-    assert plan.configs["hmi_gateway"].udp.allow == ["10.0.0.8:5000"]
+    plan = plan_stack(env, {"pilot"}, ["hmi_gateway.udp.allow=['10.0.0.7', '10.0.0.8:5000']"])
+    assert plan.configs["hmi_gateway"].udp.allow == ["10.0.0.7", "10.0.0.8:5000"]
+    plan = plan_stack(env, {"pilot"}, ["hmi_gateway.udp.allow=['10.0.0.7:5000']",
+                                       "pilot.udp.bind_port=5000"])  # fmt: skip
+    assert plan.configs["pilot"].udp.bind_port == 5000
 
 
 def test_launcher_interpolates_the_callers_tl_variables_under_its_own() -> None:
