@@ -27,7 +27,7 @@ import struct
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import msgpack
@@ -779,6 +779,13 @@ class Node:
         except config_mod.ConfigError as exc:
             print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
             return 2
+        if args.print_config:
+            sys.stdout.write(
+                config_mod.dumps_toml(
+                    config_mod.to_dict(cfg), header=f"resolved config of {cls.SERVICE}"
+                )
+            )
+            return 0
         # Before any thread exists, so that all (Zenoh's too) inherit placement and policy.
         pin_cpus(cfg.timing.cpus, cls.SERVICE)
         try:
@@ -928,10 +935,21 @@ def service_argparser(service: str) -> argparse.ArgumentParser:
         "--set", action="append", default=[], metavar="KEY=VALUE", help="config override"
     )
     parser.add_argument("--log-level", default="info")
+    parser.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved config (defaults <- file <- env <- overrides) as TOML, exit",
+    )
     return parser
 
 
-def load_service_config(cfg_cls: type[ServiceConfig], args: argparse.Namespace) -> Any:
+def load_service_config(
+    cfg_cls: type[ServiceConfig],
+    args: argparse.Namespace,
+    env: Mapping[str, str] | None = None,
+) -> Any:
+    """The config a service process builds from its arguments (and ``env``, default
+    os.environ); the launcher calls it too, to validate and record what each service gets."""
     overrides = list(args.set)
     if args.robot:
         overrides.append(f"robot={json.dumps(args.robot)}")
@@ -941,7 +959,7 @@ def load_service_config(cfg_cls: type[ServiceConfig], args: argparse.Namespace) 
         overrides.append(f"zenoh.connect={json.dumps(args.connect)}")
     if args.listen:
         overrides.append(f"zenoh.listen={json.dumps(args.listen)}")
-    return config_mod.load(cfg_cls, args.config, overrides)
+    return config_mod.load(cfg_cls, args.config, overrides, env=env)
 
 
 def control(
