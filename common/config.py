@@ -196,7 +196,29 @@ def load(
             raise ConfigError(f"override {item!r}: expected KEY=VALUE (e.g. timing.mode=realtime)")
         key, raw = item.split("=", 1)
         _set_dotted(data, key.strip().split("."), _parse_value(raw), cls, f"override {item!r}")
-    return _build(cls, data, ())
+    cfg = _build(cls, data, ())
+    sources: dict[str, str] = {}
+    _collect_sources(data, (), sources)
+    object.__setattr__(cfg, _SOURCES_ATTR, sources)
+    return cfg
+
+
+_SOURCES_ATTR = "_config_sources"
+
+
+def config_sources(cfg: Any) -> dict[str, str]:
+    """The dotted keys that ``load`` took from a file, the environment or an override, each
+    with where it came from (keys left at their defaults are absent). A config made another
+    way (a constructor, ``dataclasses.replace``) has none."""
+    return dict(getattr(cfg, _SOURCES_ATTR, {}))
+
+
+def _collect_sources(data: Mapping, prefix: tuple[str, ...], out: dict[str, str]) -> None:
+    for key, value in data.items():
+        if isinstance(value, dict):
+            _collect_sources(value, (*prefix, key), out)
+        else:
+            out[_dotted(prefix, key)] = value[1]
 
 
 def _parse_value(raw: str) -> Any:

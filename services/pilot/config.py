@@ -26,6 +26,20 @@ class PilotCodecConfig:
 
 
 @dataclass
+class PilotGaitConfig:
+    """Overrides of the scenario's [gait] (None: the scenario's value); docs/pilot.md."""
+
+    stepping: bool | None = None
+    t_ssp: float | None = None  # s, 0.22-0.35
+    t_ssp_jitter: float | None = None  # s, std per step
+    t_dsp: float | None = None  # s, 0.05-0.15
+    t_dsp_jitter: float | None = None
+    long_dsp_prob: float | None = None  # 0-1
+    long_dsp_s: list[float] | None = None  # [low, high] s
+    swing_height: list[float] | None = None  # z_cl [low, high] m, within 0.04-0.09
+
+
+@dataclass
 class PilotRunConfig:
     scenario: str = "velocity-tracking"  # a name in services/pilot/scenarios/ or a path
     # Watch the robot (visual feedback): RobotState(k-2), or with recording on its newest
@@ -33,6 +47,7 @@ class PilotRunConfig:
     robot_feedback: bool = True  # False: step alone
     lean_mapping: Literal["detected", "nominal"] = "detected"
     start_wait_s: float = 0.1  # without a robot, place the target after this
+    gait: PilotGaitConfig = field(default_factory=PilotGaitConfig)
 
 
 @dataclass

@@ -20,10 +20,12 @@ from common.node import LockstepTimeout, Node, Pacer
 from services.pilot.config import PilotConfig
 from services.pilot.core import PilotCore, lean_mapping
 from services.pilot.human import HumanParams
+from services.pilot.resolve import resolve
 from services.pilot.scenario import load_scenario
 
 
 def human_params(cfg: PilotConfig) -> HumanParams:
+    """The body the config describes (a scenario's [body] comes in through make_core)."""
     b = dataclasses.asdict(cfg.body)
     return HumanParams(
         mass=cfg.human.mass,
@@ -35,8 +37,8 @@ def human_params(cfg: PilotConfig) -> HumanParams:
 
 
 def make_core(cfg: PilotConfig) -> PilotCore:
-    scenario = load_scenario(cfg.pilot.scenario)
-    hp = human_params(cfg)
+    # the scenario's gait and [body] under the config's (services/pilot/resolve.py)
+    scenario, hp = resolve(cfg, load_scenario(cfg.pilot.scenario))
     mapping = lean_mapping(
         scenario,
         hp,

@@ -64,6 +64,9 @@ class Scenario:
     pilot: PilotSpec = field(default_factory=PilotSpec)
     segments: tuple[Segment, ...] = ()
     path: str = ""
+    # [body]: who the pilot is (human.mass, human.lip_height, human.foot_width and body.*
+    # keys, by their last name), under any value the pilot's config sets (resolve.py)
+    body: tuple[tuple[str, float], ...] = ()
 
 
 def _table(cls: type, raw: Any, where: str) -> Any:
@@ -109,7 +112,7 @@ def load_scenario(name_or_path: str) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"scenario {path}: not valid TOML ({exc})") from None
     where = f"scenario {path.name}"
-    allowed = {"name", "description", "duration_s", "gait", "pilot", "segments"}
+    allowed = {"name", "description", "duration_s", "gait", "pilot", "segments", "body"}
     for key in raw:
         if key not in allowed:
             ok = ", ".join(sorted(allowed))
@@ -129,6 +132,7 @@ def load_scenario(name_or_path: str) -> Scenario:
     gait = _table(GaitSpec, raw.get("gait", {}), f"{where} [gait]")
     if gait.t_ssp <= 0.05 or gait.t_dsp < 0.0:
         raise ConfigError(f"{where} [gait]: t_ssp must be > 0.05 s and t_dsp >= 0")
+    body = _body_table(raw.get("body", {}), f"{where} [body]")
     return Scenario(
         name=str(raw.get("name", path.stem)),
         description=str(raw.get("description", "")),
@@ -137,7 +141,28 @@ def load_scenario(name_or_path: str) -> Scenario:
         pilot=_table(PilotSpec, raw.get("pilot", {}), f"{where} [pilot]"),
         segments=tuple(segments),
         path=str(path),
+        body=body,
     )
+
+
+def _body_table(raw: Any, where: str) -> tuple[tuple[str, float], ...]:
+    from services.pilot.human import HumanParams  # human.py imports this module
+
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where}: expected a table")
+    names = sorted(f.name for f in fields(HumanParams) if f.name != "g")
+    out = []
+    for key, value in raw.items():
+        if key not in names:
+            raise ConfigError(f"{where}.{key}: unknown key; allowed: {', '.join(names)}")
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise ConfigError(f"{where}.{key}: expected a finite number, got {value!r}")
+        out.append((key, float(value)))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
