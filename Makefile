@@ -5,8 +5,11 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SCENARIO ?= velocity-tracking
 PYTEST_ARGS ?=
+PILOTS ?= 24
+SCENARIOS ?= velocity-tracking,backward,stop,long-dsp
+JOBS ?= 2
 
-.PHONY: all setup run test test-fast bench lint fmt video clean
+.PHONY: all setup run test test-fast bench lint fmt video matrix clean
 
 all: test
 
@@ -33,6 +36,11 @@ test-fast: $(STAMP)
 ## bench: measure, print a table, write runs/bench.json
 bench: $(STAMP)
 	$(PY) -m bench
+
+## matrix: PILOTS seeded pilots x SCENARIOS, one-process lockstep runs (JOBS at a time),
+## the table in runs/matrix/matrix.md and .json
+matrix: $(STAMP)
+	$(VENV)/bin/telelocomotion matrix --pilots $(PILOTS) --scenarios $(SCENARIOS) --jobs $(JOBS) --out runs/matrix
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -21,6 +21,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "ctl": ("deploy.status", "send a control request to a service"),
     "report": ("deploy.report", "(re)write the report of a run folder"),
     "video": ("deploy.video", "render a video of a recorded run"),
+    "matrix": ("deploy.matrix", "seeded pilots x scenarios, one-process lockstep runs, a table"),
 }
 
 

@@ -1,0 +1,344 @@
+"""`telelocomotion matrix`: N seeded pilots x scenarios, one run each, a table of outcomes.
+
+Pilot i is ``services.pilot.variety.draw_pilot(i)`` (seeds 0..N-1, so a matrix repeats), run
+on each scenario with the overrides that realise it (``PilotDraw.overrides()``: the pilot's
+body, gait and seed; the reference gets the height and mass an operator would type in).
+
+Modes (``--mode``):
+- ``lockstep``: the one-process closed loop (deploy/closed_loop.run_scenario, every core in
+  the lockstep order, no Zenoh), one run per worker process (``--jobs``, one per core);
+- ``realtime``: the whole distributed stack (deploy/launcher.run_stack): not built yet, raises
+  NotImplementedError (run_realtime).
+
+Writes ``<out>/matrix.json`` (every figure, per run) and ``<out>/matrix.md`` (the table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+DEFAULT_SCENARIOS = "velocity-tracking,backward,stop,long-dsp"
+MODES = ("lockstep", "realtime")
+
+
+@dataclass(frozen=True)
+class Task:
+    seed: int  # the pilot (draw_pilot(seed))
+    scenario: str
+    mode: str = "lockstep"
+    max_s: float | None = None  # cap on simulated time (None: the scenario's own)
+    stand_after_s: float = 0.5
+    out: str = ""  # run folder (realtime)
+
+
+# ----------------------------------------------------------------------------------------
+# One run
+# ----------------------------------------------------------------------------------------
+def _walked(x: Any, every: int = 100) -> float:
+    """Path length of the robot CoM x, sampled every ``every`` ticks (sway averages out)."""
+    import numpy as np
+
+    xs = np.asarray(x)[::every]
+    return float(np.sum(np.abs(np.diff(xs)))) if xs.size > 1 else 0.0
+
+
+def run_lockstep(task: Task) -> dict[str, Any]:
+    """One pilot x scenario in the one-process closed loop: the row of the table."""
+    import numpy as np
+
+    from common.config import load
+    from deploy.closed_loop import dcm_error_rms, run_scenario
+    from deploy.report import _touchdown_sync
+    from services.pilot.scenario import TargetTrajectory, load_scenario
+    from services.pilot.variety import draw_pilot
+    from services.reference.config import ReferenceConfig
+
+    draw = draw_pilot(task.seed)
+    t0 = time.perf_counter()
+    res = run_scenario(
+        task.scenario,
+        stand_after_s=task.stand_after_s,
+        max_s=task.max_s,
+        overrides=draw.overrides(),
+    )
+    wall = time.perf_counter() - t0
+    rcfg = load(ReferenceConfig, env={})
+    com_x = np.asarray(res.trace.robot_com)[:, 0] - res.x0
+    sag, front = dcm_error_rms(res, rcfg.omega_robot, rcfg.robot_model.lip_height)
+    sync = _touchdown_sync(res.events)
+    return {
+        "seed": task.seed,
+        "scenario": task.scenario,
+        "mode": task.mode,
+        "pilot": draw.summary(),
+        "fell": res.fell,
+        "fall_t": res.fall_t,
+        "fall_reason": res.fall_reason,
+        "done": res.done_t is not None,
+        "sim_s": len(res.trace.t) * res.dt,
+        "wall_s": wall,
+        "x_end_m": res.final_x,
+        "walked_m": _walked(com_x),
+        "target_end_m": TargetTrajectory(load_scenario(task.scenario)).end_x,
+        "touchdown_sync_ms": sync,
+        "dcm_err_rms": {"sagittal": sag, "frontal": front},
+        "robot_touchdowns": sum(
+            1 for e in res.events if e["kind"] == "touchdown" and e["source"] == "controller"
+        ),
+        "error": "",
+    }
+
+
+def run_realtime(task: Task) -> dict[str, Any]:
+    """One pilot x scenario with the whole distributed stack (deploy/launcher.run_stack).
+
+    To fill in: run_stack(task.scenario, "realtime", Path(task.out) / ..., ...) with each
+    service's ``--set`` overrides from ``draw_pilot(task.seed).overrides()`` (run_stack takes
+    none yet), then the same row as run_lockstep from the run's metrics.json."""
+    raise NotImplementedError(
+        "telelocomotion matrix --mode realtime: the distributed-stack runner is not built yet "
+        "(deploy/matrix.run_realtime; it is to pass PilotDraw.overrides() to "
+        "deploy/launcher.run_stack); use --mode lockstep"
+    )
+
+
+RUNNERS: dict[str, Callable[[Task], dict[str, Any]]] = {
+    "lockstep": run_lockstep,
+    "realtime": run_realtime,
+}
+
+
+def run_task(task: Task) -> dict[str, Any]:
+    """A worker's call: the row, or a row carrying the error (one bad run spoils no matrix)."""
+    try:
+        return RUNNERS[task.mode](task)
+    except NotImplementedError:
+        raise
+    except Exception as exc:  # reported in the table
+        from services.pilot.variety import draw_pilot
+
+        return {
+            "seed": task.seed,
+            "scenario": task.scenario,
+            "mode": task.mode,
+            "pilot": draw_pilot(task.seed).summary(),
+            "error": f"{type(exc).__name__}: {exc}",
+        }
+
+
+# ----------------------------------------------------------------------------------------
+# The matrix
+# ----------------------------------------------------------------------------------------
+def run_matrix(
+    pilots: int,
+    scenarios: Sequence[str],
+    mode: str = "lockstep",
+    jobs: int = 2,
+    max_s: float | None = None,
+    stand_after_s: float = 0.5,
+    out: Path | None = None,
+    progress: Callable[[dict[str, Any], int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Every pilot (seeds 0..pilots-1) x every scenario; rows sorted by seed, then scenario."""
+    if mode not in RUNNERS:
+        raise ValueError(f"mode {mode!r}; allowed: {', '.join(MODES)}")
+    if pilots < 1 or not scenarios:
+        raise ValueError("need at least one pilot and one scenario")
+    from services.pilot.scenario import load_scenario
+
+    for name in scenarios:
+        load_scenario(name)  # a bad name fails before any run (ConfigError)
+    order = {name: i for i, name in enumerate(scenarios)}
+    tasks = [
+        Task(seed, name, mode, max_s, stand_after_s, str(out or ""))
+        for seed in range(pilots)
+        for name in scenarios
+    ]
+    if mode == "realtime":
+        run_realtime(tasks[0])  # raises until it is built
+    rows: list[dict[str, Any]] = []
+    if jobs <= 1:
+        for task in tasks:
+            rows.append(run_task(task))
+            if progress:
+                progress(rows[-1], len(rows), len(tasks))
+    else:
+        # spawn: each worker imports MuJoCo and the cores afresh (nothing shared by fork)
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(processes=min(jobs, len(tasks))) as pool:
+            for row in pool.imap_unordered(run_task, tasks):
+                rows.append(row)
+                if progress:
+                    progress(row, len(rows), len(tasks))
+    rows.sort(key=lambda r: (r["seed"], order[r["scenario"]]))
+    return rows
+
+
+# ----------------------------------------------------------------------------------------
+# The table
+# ----------------------------------------------------------------------------------------
+def _f(v: Any, fmt: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return format(v, fmt)
+
+
+def table_row(r: dict[str, Any]) -> list[str]:
+    p = r["pilot"]
+    lo, hi = p["swing_height"]
+    head = [
+        str(r["seed"]),
+        _f(p["lip_height"], ".3f"),
+        _f(p["mass"], ".1f"),
+        _f(p["t_ssp"], ".3f"),
+        _f(p["t_dsp"], ".3f"),
+        f"{lo * 100:.1f}-{hi * 100:.1f}",
+        _f(p["foot_width"], ".3f"),
+        r["scenario"],
+    ]
+    if r.get("error"):
+        return [*head, f"error: {r['error']}", "", "", "", "", ""]
+    fell = f"yes, {r['fall_t']:.2f} s" if r["fell"] else ("no" if r["done"] else "no (cut)")
+    sync = r["touchdown_sync_ms"]
+    dcm = r["dcm_err_rms"]
+    return [
+        *head,
+        fell,
+        _f(r["walked_m"], ".2f"),
+        f"{_f(r['x_end_m'], '.2f')} / {_f(r['target_end_m'], '.2f')}",
+        f"{_f(sync.get('p50'), '.0f')} ({sync.get('n', 0)})",
+        f"{_f(dcm['sagittal'], '.3f')} / {_f(dcm['frontal'], '.3f')}",
+        _f(r["sim_s"], ".1f"),
+    ]
+
+
+COLUMNS = [
+    "seed",
+    "h_H [m]",
+    "m_H [kg]",
+    "T_SSP [s]",
+    "T_DSP [s]",
+    "swing [cm]",
+    "width [m]",
+    "scenario",
+    "fell?",
+    "walked [m]",
+    "x end / target [m]",
+    "touchdown sync p50 [ms] (n)",
+    "DCM err RMS sag / front",
+    "sim [s]",
+]
+
+
+def markdown(rows: Sequence[dict[str, Any]]) -> str:
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(table_row(r)) + " |" for r in rows]
+    ok = [r for r in rows if not r.get("error")]
+    fell = [r for r in ok if r["fell"]]
+    lines += [
+        "",
+        f"{len(fell)} of {len(ok)} runs fell"
+        + (f"; {len(rows) - len(ok)} runs failed to run" if len(ok) < len(rows) else "")
+        + ". Walked: path length of the robot CoM x (0.1 s samples); x end: where the robot"
+        " ended (or fell) from its start, target: where the scenario's target ends."
+        " Touchdown sync: |robot - pilot| touchdown time, same foot, p50 (count)."
+        " DCM error: robot vs its Reference, normalised by h_R.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write(rows: Sequence[dict[str, Any]], out: Path, meta: dict[str, Any]) -> tuple[Path, Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    js, md = out / "matrix.json", out / "matrix.md"
+    js.write_text(json.dumps({"meta": meta, "rows": list(rows)}, indent=1, default=_json) + "\n")
+    title = (
+        f"# Pilot matrix ({meta['mode']}): {meta['pilots']} pilots x "
+        f"{', '.join(meta['scenarios'])}\n\n"
+    )
+    md.write_text(title + markdown(rows))
+    return js, md
+
+
+def _json(v: Any) -> Any:
+    if isinstance(v, float):
+        return None if not math.isfinite(v) else v
+    return str(v)
+
+
+# ----------------------------------------------------------------------------------------
+# CLI
+# ----------------------------------------------------------------------------------------
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--pilots", type=int, default=24, help="pilots drawn with seeds 0..N-1")
+    p.add_argument(
+        "--scenarios", default=DEFAULT_SCENARIOS, help="comma-separated scenario names or files"
+    )
+    p.add_argument("--mode", choices=MODES, default="lockstep", help="lockstep: one process")
+    p.add_argument("--jobs", type=int, default=2, help="runs in parallel (one per core)")
+    p.add_argument("--max-s", type=float, default=None, help="cap on each run's sim time [s]")
+    p.add_argument("--stand-after", type=float, default=0.5, help="run on after the end [s]")
+    p.add_argument("--out", default="runs/matrix", help="folder for matrix.json / matrix.md")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def main(args: argparse.Namespace) -> int:
+    scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    out = Path(args.out)
+    t0 = time.monotonic()
+
+    def progress(row: dict[str, Any], i: int, n: int) -> None:
+        if args.quiet:
+            return
+        what = row.get("error") or (
+            f"fell at {row['fall_t']:.2f} s" if row["fell"] else f"x end {row['x_end_m']:.2f} m"
+        )
+        print(
+            f"[{i}/{n} {time.monotonic() - t0:.0f} s] pilot {row['seed']} "
+            f"{row['scenario']}: {what}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    from common.config import ConfigError
+
+    try:
+        rows = run_matrix(
+            args.pilots,
+            scenarios,
+            args.mode,
+            args.jobs,
+            args.max_s,
+            args.stand_after,
+            out,
+            progress,
+        )
+    except NotImplementedError as exc:
+        print(f"telelocomotion matrix: {exc}", file=sys.stderr)
+        return 2
+    except (ConfigError, ValueError) as exc:
+        print(f"telelocomotion matrix: {exc}", file=sys.stderr)
+        return 2
+    meta = {
+        "mode": args.mode,
+        "pilots": args.pilots,
+        "scenarios": scenarios,
+        "jobs": args.jobs,
+        "max_s": args.max_s,
+        "stand_after_s": args.stand_after,
+        "wall_s": time.monotonic() - t0,
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+    js, md = write(rows, out, meta)
+    print(markdown(rows))
+    print(f"wrote {md} and {js}")
+    return 1 if any(r.get("error") for r in rows) else 0
