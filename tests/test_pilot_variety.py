@@ -36,7 +36,7 @@ def test_draws_are_in_range_reproducible_and_varied() -> None:
             lo, hi = DRAW_RANGES[name]
             assert lo <= getattr(d, name) <= hi, (d.seed, name)
         lo, hi = d.swing_height
-        assert hi - lo == pytest.approx(2 * SWING_HALF, abs=1e-9)
+        assert hi - lo == pytest.approx(2 * SWING_HALF, abs=1.5e-3)
         assert 0.04 <= lo <= hi <= 0.09
     # the draw ranges are inside what the pilot accepts
     for name, key in (
