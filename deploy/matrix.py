@@ -260,19 +260,16 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
 def write(rows: Sequence[dict[str, Any]], out: Path, meta: dict[str, Any]) -> tuple[Path, Path]:
     out.mkdir(parents=True, exist_ok=True)
     js, md = out / "matrix.json", out / "matrix.md"
-    js.write_text(json.dumps({"meta": meta, "rows": list(rows)}, indent=1, default=_json) + "\n")
+    from deploy.report import _json_clean  # NaN -> null: strict JSON
+
+    data = _json_clean({"meta": meta, "rows": [dict(r) for r in rows]})
+    js.write_text(json.dumps(data, indent=1, allow_nan=False, default=str) + "\n")
     title = (
         f"# Pilot matrix ({meta['mode']}): {meta['pilots']} pilots x "
         f"{', '.join(meta['scenarios'])}\n\n"
     )
     md.write_text(title + markdown(rows))
     return js, md
-
-
-def _json(v: Any) -> Any:
-    if isinstance(v, float):
-        return None if not math.isfinite(v) else v
-    return str(v)
 
 
 # ----------------------------------------------------------------------------------------

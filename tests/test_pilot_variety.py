@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from common.config import ConfigError, config_sources, load
-from deploy.matrix import add_arguments, main, markdown, run_matrix
+from deploy.matrix import add_arguments, main, markdown, run_matrix, write
 from services.pilot.config import PilotConfig
 from services.pilot.node import make_core
 from services.pilot.resolve import RANGES
@@ -172,7 +172,7 @@ def test_matrix_realtime_is_not_built_yet() -> None:
         run_matrix(1, ["no-such-scenario"])
 
 
-def test_markdown_rows() -> None:
+def test_markdown_rows_and_strict_json(tmp_path: Path) -> None:
     pilot = draw_pilot(0).summary()
     rows = [
         {
@@ -194,6 +194,11 @@ def test_markdown_rows() -> None:
     md = markdown(rows)
     assert "| 0 | 1.016 | 73.1 |" in md and "yes, 3.25 s" in md and "error: boom" in md
     assert "1 of 1 runs fell; 1 runs failed to run" in md
+    meta = {"mode": "lockstep", "pilots": 2, "scenarios": ["stand"]}
+    js, md_path = write(rows, tmp_path, meta)
+    data = json.loads(js.read_text(), parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert data["rows"][0]["touchdown_sync_ms"]["p50"] is None
+    assert "| 0 | 1.016 |" in md_path.read_text()
 
 
 # -- one real matrix ---------------------------------------------------------------------------
