@@ -320,7 +320,7 @@ def main(args: argparse.Namespace) -> int:
             progress,
         )
     except NotImplementedError as exc:
-        print(f"telelocomotion matrix: {exc}", file=sys.stderr)
+        print(exc, file=sys.stderr)
         return 2
     except (ConfigError, ValueError) as exc:
         print(f"telelocomotion matrix: {exc}", file=sys.stderr)
