@@ -52,6 +52,22 @@ def _walked(x: Any, every: int = 100) -> float:
     return float(np.sum(np.abs(np.diff(xs)))) if xs.size > 1 else 0.0
 
 
+def pilot_dsps(events: Sequence[dict[str, Any]], dt: float) -> list[tuple[float, float]]:
+    """The pilot's double supports as the reference detected them: (start, end) [s], from
+    each touchdown to the next lift-off (the reference's touchdown / step_start events)."""
+    out: list[tuple[float, float]] = []
+    start: float | None = 0.0  # the pilot starts on both feet
+    for e in events:
+        if e["source"] != "reference":
+            continue
+        if e["kind"] == "touchdown":
+            start = e["tick"] * dt
+        elif e["kind"] == "step_start" and start is not None:
+            out.append((start, e["tick"] * dt))
+            start = None
+    return out
+
+
 def run_lockstep(task: Task) -> dict[str, Any]:
     """One pilot x scenario in the one-process closed loop: the row of the table."""
     import numpy as np
@@ -76,6 +92,10 @@ def run_lockstep(task: Task) -> dict[str, Any]:
     com_x = np.asarray(res.trace.robot_com)[:, 0] - res.x0
     sag, front = dcm_error_rms(res, rcfg.omega_robot, rcfg.robot_model.lip_height)
     sync = _touchdown_sync(res.events)
+    dsps = pilot_dsps(res.events, res.dt)[1:]  # not the first, standing one
+    end_t = res.fall_t if res.fell else len(res.trace.t) * res.dt
+    before = [d for d in dsps if d[1] <= end_t]
+    longest = max(before, key=lambda d: d[1] - d[0], default=None)
     return {
         "seed": task.seed,
         "scenario": task.scenario,
@@ -92,6 +112,9 @@ def run_lockstep(task: Task) -> dict[str, Any]:
         "target_end_m": TargetTrajectory(load_scenario(task.scenario)).end_x,
         "touchdown_sync_ms": sync,
         "dcm_err_rms": {"sagittal": sag, "frontal": front},
+        # the pilot's longest DSP (after the first) before the end or the fall: (start, end) s
+        "pilot_dsp_longest": list(longest) if longest else None,
+        "pilot_dsp_last": list(before[-1]) if before else None,
         "robot_touchdowns": sum(
             1 for e in res.events if e["kind"] == "touchdown" and e["source"] == "controller"
         ),
@@ -207,8 +230,10 @@ def table_row(r: dict[str, Any]) -> list[str]:
         r["scenario"],
     ]
     if r.get("error"):
-        return [*head, f"error: {r['error']}", "", "", "", "", ""]
+        return [*head, f"error: {r['error']}", *[""] * (len(COLUMNS) - len(head) - 1)]
     fell = f"yes, {r['fall_t']:.2f} s" if r["fell"] else ("no" if r["done"] else "no (cut)")
+    longest = r.get("pilot_dsp_longest")
+    dsp = f"{longest[1] - longest[0]:.2f} @ {longest[0]:.1f}" if longest else "-"
     sync = r["touchdown_sync_ms"]
     dcm = r["dcm_err_rms"]
     return [
@@ -218,6 +243,7 @@ def table_row(r: dict[str, Any]) -> list[str]:
         f"{_f(r['x_end_m'], '.2f')} / {_f(r['target_end_m'], '.2f')}",
         f"{_f(sync.get('p50'), '.0f')} ({sync.get('n', 0)})",
         f"{_f(dcm['sagittal'], '.3f')} / {_f(dcm['frontal'], '.3f')}",
+        dsp,
         _f(r["sim_s"], ".1f"),
     ]
 
@@ -236,6 +262,7 @@ COLUMNS = [
     "x end / target [m]",
     "touchdown sync p50 [ms] (n)",
     "DCM err RMS sag / front",
+    "longest pilot DSP [s] @ t",
     "sim [s]",
 ]
 
@@ -252,7 +279,9 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
         + ". Walked: path length of the robot CoM x (0.1 s samples); x end: where the robot"
         " ended (or fell) from its start, target: where the scenario's target ends."
         " Touchdown sync: |robot - pilot| touchdown time, same foot, p50 (count)."
-        " DCM error: robot vs its Reference, normalised by h_R.",
+        " DCM error: robot vs its Reference, normalised by h_R. Longest pilot DSP: the"
+        " longest double support the reference detected (after the first) before the end"
+        " or the fall, and when it began.",
     ]
     return "\n".join(lines) + "\n"
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from common.config import ConfigError, config_sources, load
-from deploy.matrix import add_arguments, main, markdown, run_matrix, write
+from deploy.matrix import add_arguments, main, markdown, pilot_dsps, run_matrix, write
 from services.pilot.config import PilotConfig
 from services.pilot.node import make_core
 from services.pilot.resolve import RANGES
@@ -201,6 +201,21 @@ def test_markdown_rows_and_strict_json(tmp_path: Path) -> None:
     assert "| 0 | 1.016 |" in md_path.read_text()
 
 
+def test_pilot_dsps_from_reference_events() -> None:
+    def ev(kind: str, source: str, tick: int) -> dict:
+        return {"kind": kind, "source": source, "tick": tick, "payload": {}}
+
+    events = [
+        ev("step_start", "reference", 600),
+        ev("step_start", "controller", 601),
+        ev("touchdown", "reference", 850),
+        ev("touchdown", "controller", 870),
+        ev("step_start", "reference", 930),
+        ev("touchdown", "reference", 1180),
+    ]
+    assert pilot_dsps(events, 0.001) == [(0.0, 0.6), (0.85, 0.93)]
+
+
 # -- one real matrix ---------------------------------------------------------------------------
 @pytest.mark.slow
 def test_matrix_command_two_pilots_step_in_place(tmp_path: Path) -> None:
@@ -224,5 +239,7 @@ def test_matrix_command_two_pilots_step_in_place(tmp_path: Path) -> None:
         for v in r["dcm_err_rms"].values():
             assert math.isfinite(v) and 0 < v < 0.2
         assert abs(r["x_end_m"]) < 0.2
+        lo, hi = r["pilot_dsp_longest"]
+        assert 0.02 < hi - lo < 0.3 and 0.5 < lo < 3.0
     md = (tmp_path / "matrix.md").read_text()
     assert md.count("| step-in-place |") == 2
