@@ -428,7 +428,6 @@ def run_stack(
             reply = control(node.session, node.keys, name, "start", timeout=5.0)
             if not reply.get("ok"):
                 raise RuntimeError(f"{name} did not start: {reply}")
-        # (engage: the place for the operator's `ctl reference engage`, after the clocks.)
         node.set_state("active")
         t_run = time.monotonic()
         health: dict[str, Any] = {}

@@ -7,8 +7,9 @@ body, gait and seed; the reference gets the height and mass an operator would ty
 Modes (``--mode``):
 - ``lockstep``: the one-process closed loop (deploy/closed_loop.run_scenario, every core in
   the lockstep order, no Zenoh), one run per worker process (``--jobs``, one per core);
-- ``realtime``: the whole distributed stack (deploy/launcher.run_stack): not built yet, raises
-  NotImplementedError (run_realtime).
+- ``realtime``: the whole distributed stack (deploy/launcher.run_stack, every service its own
+  process, paced by the wall clock), one run at a time; each run folder is kept under
+  ``<out>/<scenario>-pilot<seed>/`` with its report.
 
 Writes ``<out>/matrix.json`` (every figure, per run) and ``<out>/matrix.md`` (the table).
 """
@@ -123,16 +124,55 @@ def run_lockstep(task: Task) -> dict[str, Any]:
 
 
 def run_realtime(task: Task) -> dict[str, Any]:
-    """One pilot x scenario with the whole distributed stack (deploy/launcher.run_stack).
+    """One pilot x scenario with the whole distributed stack in realtime (the launcher's
+    run_stack, every service its own process), the pilot's overrides as ``--set``s; the
+    row from the run's metrics.json (the report's own figures)."""
+    from deploy.launcher import run_stack
+    from deploy.report import write_report
+    from services.pilot.scenario import TargetTrajectory, load_scenario
+    from services.pilot.variety import draw_pilot
 
-    To fill in: run_stack(task.scenario, "realtime", Path(task.out) / ..., ...) with each
-    service's ``--set`` overrides from ``draw_pilot(task.seed).overrides()`` (run_stack takes
-    none yet), then the same row as run_lockstep from the run's metrics.json."""
-    raise NotImplementedError(
-        "telelocomotion matrix --mode realtime: the distributed-stack runner is not built yet "
-        "(deploy/matrix.run_realtime; it is to pass PilotDraw.overrides() to "
-        "deploy/launcher.run_stack); use --mode lockstep"
+    draw = draw_pilot(task.seed)
+    sets = [f"{svc}.{o}" for svc, ovs in draw.overrides().items() for o in ovs]
+    out = Path(task.out or "runs/matrix") / f"{Path(task.scenario).stem}-pilot{task.seed}"
+    t0 = time.perf_counter()
+    res = run_stack(task.scenario, "realtime", out, progress=False, sets=sets)
+    wall = time.perf_counter() - t0
+    m = write_report(
+        out,
+        scenario=task.scenario,
+        mode="realtime",
+        wall_time_s=res.wall_time_s,
+        exit_codes=res.exit_codes,
+        reason=res.reason,
+        cpu_s=res.cpu_s,
     )
+    falls = [e for e in res.events if e["kind"] == "fall"]
+    done = any(e["kind"] == "scenario" and e["payload"].get("state") == "done" for e in res.events)
+    return {
+        "seed": task.seed,
+        "scenario": task.scenario,
+        "mode": task.mode,
+        "pilot": draw.summary(),
+        "fell": bool(m.get("fell")),
+        "fall_t": falls[0]["tick"] * 1e-3 if falls else None,
+        "fall_reason": str(falls[0]["payload"].get("reason", "")) if falls else "",
+        "done": done,
+        "sim_s": m.get("sim_time_s", 0.0),
+        "wall_s": wall,
+        "x_end_m": m.get("final_x_m", 0.0),
+        "walked_m": m.get("max_forward_m", 0.0) + m.get("max_backward_m", 0.0),
+        "target_end_m": TargetTrajectory(load_scenario(task.scenario)).end_x,
+        "touchdown_sync_ms": m.get("touchdown_sync_ms", {}),
+        "dcm_err_rms": m.get("dcm_error_rms", {}),
+        "ticks_missed_share": m.get("sim_ticks_missed_share"),
+        "pilot_dsp_longest": None,
+        "pilot_dsp_last": None,
+        "robot_touchdowns": sum(
+            1 for e in res.events if e["kind"] == "touchdown" and e["source"] == "controller"
+        ),
+        "error": "" if res.ok or m.get("fell") else res.reason,
+    }
 
 
 RUNNERS: dict[str, Callable[[Task], dict[str, Any]]] = {
@@ -188,7 +228,7 @@ def run_matrix(
         for name in scenarios
     ]
     if mode == "realtime":
-        run_realtime(tasks[0])  # raises until it is built
+        jobs = 1  # the whole stack takes both cores (and realtime is judged alone)
     rows: list[dict[str, Any]] = []
     if jobs <= 1:
         for task in tasks:

@@ -165,9 +165,7 @@ def test_run_scenario_refuses_unknown_services() -> None:
         run_scenario("stand", max_s=0.01, overrides={"gateway": ["seed=1"]})
 
 
-def test_matrix_realtime_is_not_built_yet() -> None:
-    with pytest.raises(NotImplementedError, match="realtime"):
-        run_matrix(1, ["stand"], mode="realtime")
+def test_matrix_refuses_an_unknown_scenario_before_any_run() -> None:
     with pytest.raises(ConfigError):
         run_matrix(1, ["no-such-scenario"])
 
