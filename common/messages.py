@@ -612,6 +612,14 @@ class ControllerStatus(Message):
     contact_schedule: np.ndarray = _bools(4)  # CONTACT_POINTS in the QP this tick
     tick_compute_time: float = 0.0  # seconds
     state: str = "stand"  # walking state machine
+    # torso.law = "cop_limited": the CoP the torso PD's wrench needed and the one sent to
+    # the QP (world x, y), and whether the wrench was projected (CoP clamped, force limited)
+    cop_desired: np.ndarray = _zeros(2)
+    cop: np.ndarray = _zeros(2)
+    balance_saturated: bool = False
+    # recovery step: how far the controller moved the swing foothold from the Reference's
+    # (world x, y; zero when it did not)
+    foothold_shift: np.ndarray = _zeros(2)
 
 
 @_message

@@ -22,7 +22,7 @@ from services.sim.config import SimConfig
 from services.sim.core import SimCore
 
 
-# -- Eq. 16 / 17 --------------------------------------------------------------------------
+# -- Eq. 13 / 14 --------------------------------------------------------------------------
 def test_swing_xy_endpoints_and_derivative():
     p_i, p_f = np.array([0.1, -0.2]), np.array([0.4, 0.1])
     np.testing.assert_allclose(swing_xy(0.0, p_i, p_f)[0], p_i)

@@ -15,7 +15,7 @@ from common.config import ServiceConfig
 
 @dataclass
 class TorsoGains:
-    """Eq. 13: task-space PD on q_s = [p, Theta] (CoM position, torso roll-pitch-yaw)."""
+    """Eq. 10: task-space PD on q_s = [p, Theta] (CoM position, torso roll-pitch-yaw)."""
 
     kp_pos: list[float] = field(default_factory=lambda: [120.0, 120.0, 1500.0])  # N/m
     kd_pos: list[float] = field(default_factory=lambda: [25.0, 25.0, 100.0])  # N s/m
@@ -26,11 +26,32 @@ class TorsoGains:
     # Clamp on the CoM position error fed to the PD (a far-off reference never saturates it).
     max_pos_error: float = 0.15  # m
     max_rot_error: float = 0.5  # rad
+    # "paper_pd": Eq. 10's wrench goes to the QP as it is. "cop_limited": the wrench is first
+    # projected onto what the loaded line feet can produce (balance.py, docs/controller.md).
+    law: Literal["paper_pd", "cop_limited"] = "paper_pd"
+
+
+@dataclass
+class BalanceConfig:
+    """The wrench projection of ``torso.law = "cop_limited"`` (services/controller/balance.py)."""
+
+    margin_toe: float = 0.015  # m the CoP stays behind the toe point
+    margin_heel: float = 0.015  # m the CoP stays ahead of the heel point
+    # Share of a clamped CoP's excess taken by the horizontal force (the rest by the moment):
+    # 0 = the force is kept and the torso moment gives, 1 = the moment is kept.
+    sagittal_force_share: float = 0.25
+    frontal_force_share_ssp: float = 0.25
+    frontal_force_share_dsp: float = 0.25
+    mu: float = 0.7  # horizontal force <= mu F_z, inside the QP's pyramid (qp.mu)
+    # The CoP is clamped to the polygon's nearest point in the metric dx^2 + w dy^2.
+    lateral_weight: float = 1.0
+    # A leg's toe-heel segment counts in the support polygon once its load ramp is past this.
+    min_load: float = 0.5
 
 
 @dataclass
 class QPConfig:
-    """Eq. 14: force-distribution QP."""
+    """Eq. 11: force-distribution QP."""
 
     solver: Literal["clarabel", "cvxpy"] = "clarabel"
     w_wrench: float = 100.0  # DESIGN section 7 (Tello lab code)
@@ -51,7 +72,7 @@ class QPConfig:
 
 @dataclass
 class SwingConfig:
-    """Eq. 16-18: swing trajectory, inverse kinematics, joint PD."""
+    """Eq. 13-15: swing trajectory, inverse kinematics, joint PD."""
 
     kp: list[float] = field(default_factory=lambda: [60.0, 80.0, 80.0, 80.0, 15.0])  # N m/rad
     kd: list[float] = field(default_factory=lambda: [1.5, 2.0, 2.0, 2.0, 0.4])  # N m s/rad
@@ -70,7 +91,7 @@ class SwingConfig:
 
 @dataclass
 class StanceConfig:
-    """Eq. 15 posture PD on stance joints (hip yaw keeps the foot heading; light damping)."""
+    """Eq. 12 posture PD on stance joints (hip yaw keeps the foot heading; light damping)."""
 
     kp: list[float] = field(default_factory=lambda: [30.0, 0.0, 0.0, 0.0, 0.0])
     kd: list[float] = field(default_factory=lambda: [1.0, 0.3, 0.3, 0.3, 0.1])
@@ -120,6 +141,7 @@ class NodeSettings:
 @dataclass
 class ControllerConfig(ServiceConfig):
     torso: TorsoGains = field(default_factory=TorsoGains)
+    balance: BalanceConfig = field(default_factory=BalanceConfig)
     qp: QPConfig = field(default_factory=QPConfig)
     swing: SwingConfig = field(default_factory=SwingConfig)
     stance: StanceConfig = field(default_factory=StanceConfig)

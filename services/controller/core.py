@@ -4,8 +4,8 @@ Per tick (lockstep: RobotState(k) and Reference(k-1)):
   1. kinematics of the measured state (own MjData);
   2. walking state machine (Reference phase + measured contact) -> per-leg stance/swing and
      blend weights, the QP's contact schedule;
-  3. torso PD (Eq. 13) -> desired wrench; force-distribution QP (Eq. 14) -> toe/heel forces;
-  4. stance torques (Eq. 15); swing foot trajectory (Eq. 16/17) -> IK -> joint PD (Eq. 18);
+  3. torso PD (Eq. 10) -> desired wrench; force-distribution QP (Eq. 11) -> toe/heel forces;
+  4. stance torques (Eq. 12); swing foot trajectory (Eq. 13/14) -> IK -> joint PD (Eq. 15);
   5. sigmoid blend per leg, joint -> motor torques through the transmission, clipped to the
      torque-speed limits; anything non-finite -> the safe damping command.
 No I/O, no clock: time is tick * dt. The QP's solve time is measured for the status only.
@@ -29,6 +29,7 @@ from common.messages import (
     RobotState,
 )
 from common.robot import RobotModel, load_robot, torque_speed_limit
+from services.controller.balance import CopLimiter
 from services.controller.blend import sigmoid_blend
 from services.controller.config import ControllerConfig
 from services.controller.force_distribution_qp import (
@@ -66,6 +67,11 @@ class TickInfo:
     qp_iterations: int = 0
     qp_solve_time: float = 0.0
     safe: bool = False
+    wrench_pd: np.ndarray = field(default_factory=lambda: np.zeros(6))  # Eq. 10, unprojected
+    cop_desired: tuple[float, float] = (0.0, 0.0)
+    cop: tuple[float, float] = (0.0, 0.0)
+    balance_saturated: bool = False
+    foothold_shift: tuple[float, float] = (0.0, 0.0)
 
 
 class ControllerCore:
@@ -99,6 +105,20 @@ class ControllerCore:
             max_pos_error=tg.max_pos_error,
             max_rot_error=tg.max_rot_error,
         )
+        bc = cfg.balance
+        self.balance = (
+            CopLimiter(
+                margin_toe=bc.margin_toe,
+                margin_heel=bc.margin_heel,
+                sagittal_force_share=bc.sagittal_force_share,
+                frontal_force_share_ssp=bc.frontal_force_share_ssp,
+                frontal_force_share_dsp=bc.frontal_force_share_dsp,
+                mu=bc.mu,
+                lateral_weight=bc.lateral_weight,
+            )
+            if tg.law == "cop_limited"
+            else None
+        )
         self.sm = WalkingStateMachine(
             touchdown_force=cfg.contact.touchdown_force,
             early_touchdown_s=cfg.contact.early_touchdown_s,
@@ -129,7 +149,7 @@ class ControllerCore:
         )
         self._swing_q_d = [self.q_stand[:5].copy(), self.q_stand[5:].copy()]
         self._leg_js = [slice(0, 5), slice(5, 10)]
-        # Eq. 15's posture targets and gains over both legs (stance_torque does both at once)
+        # Eq. 12's posture targets and gains over both legs (stance_torque does both at once)
         self._q_post = self.q_stand.copy()
         self._q_post[[0, 5]] = 0.0  # stance hip yaw holds the foot heading
         self._st_kp = np.tile(self.st_kp, 2)
@@ -203,7 +223,7 @@ class ControllerCore:
         sm.update(t, ref, foot_force, kin.foot_pos)
         events.extend(sm.events)
 
-        # -- Eq. 13: desired wrench ---------------------------------------------------------
+        # -- Eq. 10: desired wrench ---------------------------------------------------------
         if self.stand_target is None:
             self.stand_target = np.array(
                 [*(0.5 * (kin.foot_pos[0, :2] + kin.foot_pos[1, :2])), self.com_height]
@@ -244,7 +264,22 @@ class ControllerCore:
             ub = fz_max if load >= 1.0 else load * 0.5 * mg
             fz_ub[2 * leg] = fz_ub[2 * leg + 1] = ub
 
-        # -- Eq. 14: force distribution ------------------------------------------------------
+        # -- balance: the wrench projected onto what the loaded feet can produce -------------
+        info = self.info
+        info.wrench_pd = Fd
+        if self.balance is not None:
+            pts = kin.point_pos.tolist()
+            ub = fz_ub.tolist()
+            min_ub = self.cfg.balance.min_load * 0.5 * mg
+            feet = [(pts[2 * leg + 1], pts[2 * leg]) for leg in (LEFT, RIGHT) if ub[2 * leg] >= min_ub]
+            br = self.balance.limit(
+                Fd, kin.com.tolist(), feet, float(kin.rpy[2]), mg, one_foot=len(feet) == 1
+            )
+            Fd = np.array(br.wrench)
+            info.cop_desired, info.cop = br.cop_desired, br.cop
+            info.balance_saturated = br.saturated
+
+        # -- Eq. 11: force distribution ------------------------------------------------------
         qd_m = np.dot(self.J_MJ_inv, kin.qd)
         limit = torque_speed_limit(qd_m, out=qd_m)  # in place: the speeds are not used again
         np.subtract(kin.point_pos, kin.com, out=self._r)
@@ -256,7 +291,6 @@ class ControllerCore:
         prob.f0 = self.f_last
         prob.weights = self.w_ssp if sm.state == "ssp" else self.w_dsp
         res = self.qp.solve(prob)
-        info = self.info
         info.qp_iterations = res.iterations
         info.qp_solve_time = res.solve_time
         if res.ok:
@@ -275,9 +309,9 @@ class ControllerCore:
             f = self.f_last * (fz_ub.repeat(3) > 0)  # reuse, but never on a swing point
             info.qp_status = QP_REUSED
 
-        # -- Eq. 15 / Eq. 16-18 and the blend -------------------------------------------------
+        # -- Eq. 12 / Eq. 13-15 and the blend -------------------------------------------------
         q, qd, bias = kin.q, kin.qd, kin.bias
-        # Eq. 15 for both legs, then Eq. 18 and the blend on the (partly) swinging ones
+        # Eq. 12 for both legs, then Eq. 15 and the blend on the (partly) swinging ones
         tau = stance_torque(self._motor_map.JT, f, q, qd, self._q_post, self._st_kp, self._st_kd)
         if self.cfg.stance.gravity_compensation:
             tau += bias
@@ -324,6 +358,10 @@ class ControllerCore:
             wrench_achieved=info.wrench_achieved,
             contact_schedule=fz_ub > 0.0,
             state=sm.state,
+            cop_desired=np.array(info.cop_desired),
+            cop=np.array(info.cop),
+            balance_saturated=info.balance_saturated,
+            foothold_shift=np.array(info.foothold_shift),
         )
         return cmd, status, events
 

@@ -1,9 +1,9 @@
-"""Force-distribution QP (Eq. 14): toe/heel ground reaction forces for a desired CoM wrench.
+"""Force-distribution QP (Eq. 11): toe/heel ground reaction forces for a desired CoM wrench.
 
 Decision variable f (12): the world-frame force [fx, fy, fz] on the robot at each contact
 point, in CONTACT_POINTS order (left toe, left heel, right toe, right heel).
 
-    min_f  w1 || W (G f - F_d) ||^2 + w2 || f - f0 ||^2                          # Eq. 14
+    min_f  w1 || W (G f - F_d) ||^2 + w2 || f - f0 ||^2                          # Eq. 11
     s.t.   | T f | <= tau_m        motor torque-speed limits, T = -J_MJ^T J^T (per leg)
            | f_x |, | f_y | <= mu f_z   friction pyramid
            0 <= f_z <= f_ub          no pull; a swing point's box is [0, 0], so its
@@ -13,11 +13,11 @@ point, in CONTACT_POINTS order (left toe, left heel, right toe, right heel).
 ``NativeForceQP`` states f_z >= 0 through the pyramid: the two f_x rows add up to
 -2 mu f_z <= 0, so explicit f_z >= 0 rows (mu > 0) would only make the solve ~13 % longer.
 
-G is the 6x12 wrench map of Eq. 12 ([I; hat(r_i)] per point, r_i from the CoM to the point).
+G is the 6x12 wrench map of Eq. 9 ([I; hat(r_i)] per point, r_i from the CoM to the point).
 The paper writes the motor map as J_MJ^T J_JT^T R_BW f with a body-frame Jacobian; with the
 world-frame contact Jacobian J = R J_body this is the same product, J_body^T R^T f = J^T f.
 The minus sign: a stance leg produces the ground force f on the robot with joint torques
-tau = -J^T f (statics of M qdd + h = S^T tau + J_c^T f); Eq. 15 uses the same T.
+tau = -J^T f (statics of M qdd + h = S^T tau + J_c^T f); Eq. 12 uses the same T.
 
 Two solvers of the same problem:
 - ``NativeForceQP``: Clarabel's native API. P, q, A, b are assembled in numpy with a fixed
@@ -46,7 +46,7 @@ POINT_LEG = (0, 0, 1, 1)  # leg of each contact point (LEFT, LEFT, RIGHT, RIGHT)
 
 @dataclass
 class QPProblem:
-    """One tick's data of Eq. 14 (all world frame)."""
+    """One tick's data of Eq. 11 (all world frame)."""
 
     r: np.ndarray  # (4, 3) CoM -> contact point vectors
     wrench_desired: np.ndarray  # (6,) F_d = [F, tau] about the CoM
@@ -94,7 +94,7 @@ _G_ONE, _G_HAT, _G_HAT_SRC, _G_HAT_SIGN = _wrench_map_pattern()
 
 
 def wrench_map(r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """G (6x12) of Eq. 12: net wrench about the CoM from the point forces."""  # Eq. 12
+    """G (6x12) of Eq. 9: net wrench about the CoM from the point forces."""  # Eq. 9
     G = np.zeros((6, N_VARS)) if out is None else out
     G.put(_G_ONE, 1.0)
     G.put(_G_HAT, r.take(_G_HAT_SRC) * _G_HAT_SIGN)  # [I; hat(r_i)] per point
@@ -120,7 +120,7 @@ class MotorMap:
 
     Keeps J^T (block diagonal, the zero blocks written once) and the negated transmission,
     so a tick costs two block copies and one product; the same operands as motor_map, so
-    the same bits. J^T is public: Eq. 15 maps the same forces to joint torques with it.
+    the same bits. J^T is public: Eq. 12 maps the same forces to joint torques with it.
     """
 
     def __init__(self, J_points: np.ndarray, J_MJ: np.ndarray) -> None:
@@ -164,7 +164,7 @@ def _constraint_rows(mu: float) -> tuple[np.ndarray, int, int, int]:
 
 
 class NativeForceQP:
-    """Eq. 14 on Clarabel's native API, built once, data updated in place each tick."""
+    """Eq. 11 on Clarabel's native API, built once, data updated in place each tick."""
 
     def __init__(
         self,
@@ -232,7 +232,7 @@ class NativeForceQP:
         G = wrench_map(prob.r, self._G) if prob.G is None else prob.G
         W = self.W if prob.weights is None else prob.weights
         Gw = np.multiply(G, W[:, None], out=self._Gw)
-        # Eq. 14 as 1/2 f'Pf + q'f: P = 2(w1 G'WG + w2 I), q = -2(w1 G'W F_d + w2 f0)
+        # Eq. 11 as 1/2 f'Pf + q'f: P = 2(w1 G'WG + w2 I), q = -2(w1 G'W F_d + w2 f0)
         H = np.dot(Gw.T, G, out=self._H)
         H *= self._2w1
         self._H_diag += self._2w2
@@ -275,7 +275,7 @@ def _csc_pattern(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, sp.csc_matri
 
 
 class CvxpyForceQP:
-    """Eq. 14 in CVXPY with Parameters (DPP): the readable specification and the oracle."""
+    """Eq. 11 in CVXPY with Parameters (DPP): the readable specification and the oracle."""
 
     def __init__(
         self,
@@ -299,7 +299,7 @@ class CvxpyForceQP:
         self.f0 = cp.Parameter(N_VARS, name="f0")
         f = cp.Variable(N_VARS, name="f")
         fx, fy, fz = f[0::3], f[1::3], f[2::3]
-        # Eq. 14
+        # Eq. 11
         cost = w_wrench * cp.sum_squares(self.Gw @ f - self.Fw) + w_du * cp.sum_squares(f - self.f0)
         cons = [
             cp.abs(self.T @ f) <= self.lim,  # motor limits

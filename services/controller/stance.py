@@ -1,4 +1,4 @@
-"""Stance-leg joint torques (Eq. 15): tau_st = J^T R f (as -J^T f, world frame) + posture PD."""
+"""Stance-leg joint torques (Eq. 12): tau_st = J^T R f (as -J^T f, world frame) + posture PD."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def stance_torque(
     kp: np.ndarray,
     kd: np.ndarray,
 ) -> np.ndarray:
-    """Joint torques (10,) of both legs as stance legs for the QP forces f (12,) (Eq. 15).
+    """Joint torques (10,) of both legs as stance legs for the QP forces f (12,) (Eq. 12).
 
     JT: (10, 12) J^T, block diagonal per leg (``MotorMap.JT``). -J^T f: the leg pushes the
     ground so that the ground pushes the robot with f at the toe and heel (the same map T
@@ -23,5 +23,5 @@ def stance_torque(
     simply not used (its forces are zero anyway).
     """
     tau = kp * (q_posture - q) - kd * qd
-    tau -= np.dot(JT, f)  # Eq. 15
+    tau -= np.dot(JT, f)  # Eq. 12
     return tau

@@ -1,4 +1,4 @@
-"""Swing-foot task-space trajectories (Eq. 16 and Eq. 17), with derivatives in s."""
+"""Swing-foot task-space trajectories (Eq. 13 and Eq. 14), with derivatives in s."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 
 
 def swing_xy(s: float, p_i: np.ndarray, p_f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cosine blend from p_i to p_f; returns (p(s), dp/ds). Arrays or plain floats."""  # Eq. 16
+    """Cosine blend from p_i to p_f; returns (p(s), dp/ds). Arrays or plain floats."""  # Eq. 13
     s = min(max(s, 0.0), 1.0)
     c = math.cos(math.pi * s)
     p = 0.5 * ((1.0 + c) * p_i + (1.0 - c) * p_f)
@@ -17,7 +17,7 @@ def swing_xy(s: float, p_i: np.ndarray, p_f: np.ndarray) -> tuple[np.ndarray, np
 
 
 def swing_z(s: float, z_i: float, z_cl: float) -> tuple[float, float]:
-    """Foot height: clearance z_cl at mid-step, z_i again at s = 1; (z, dz/ds)."""  # Eq. 17
+    """Foot height: clearance z_cl at mid-step, z_i again at s = 1; (z, dz/ds)."""  # Eq. 14
     s = min(max(s, 0.0), 1.0)
     z = z_i + 0.5 * z_cl * (1.0 - math.cos(2.0 * math.pi * s))
     dz = math.pi * z_cl * math.sin(2.0 * math.pi * s)
@@ -34,7 +34,7 @@ def swing_target(
 ) -> tuple[np.ndarray, np.ndarray]:
     """World position and velocity of the swing foot at progress s (s_rate = ds/dt).
 
-    x-y follow Eq. 16 from p_i[:2] to p_f[:2]; z follows Eq. 17 from p_i[2] plus a cosine
+    x-y follow Eq. 13 from p_i[:2] to p_f[:2]; z follows Eq. 14 from p_i[2] plus a cosine
     descent of ``descent`` metres toward s = 1, so the foot reaches the ground slightly
     pressed in (a touchdown that does not happen exactly at s = 1 is then measured, not
     missed). Returns (pos (3,), vel (3,)).
@@ -46,7 +46,7 @@ def swing_target(
     if descent:
         sc = min(max(s, 0.0), 1.0)
         c = math.cos(math.pi * sc)
-        z -= 0.5 * (1.0 - c) * descent  # same blend as Eq. 16, from 0 to -descent
+        z -= 0.5 * (1.0 - c) * descent  # same blend as Eq. 13, from 0 to -descent
         dz -= 0.5 * math.pi * math.sin(math.pi * sc) * descent
     pos = np.array([x, y, z])
     vel = np.array([dx * s_rate, dy * s_rate, dz * s_rate])

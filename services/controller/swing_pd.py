@@ -1,4 +1,4 @@
-"""Swing-leg joint-space PD (Eq. 18)."""
+"""Swing-leg joint-space PD (Eq. 15)."""
 
 from __future__ import annotations
 
@@ -13,5 +13,5 @@ def swing_pd(
     kp: np.ndarray,
     kd: np.ndarray,
 ) -> np.ndarray:
-    """tau_sw = Kp (q_d - q) + Kd (qd_d - qd) for the 5 joints of the swing leg."""  # Eq. 18
+    """tau_sw = Kp (q_d - q) + Kd (qd_d - qd) for the 5 joints of the swing leg."""  # Eq. 15
     return kp * (q_d - q) + kd * (qd_d - qd)

@@ -1,4 +1,4 @@
-"""Torso task-space PD (Eq. 13): desired net wrench on the CoM from q_s = [p, Theta]."""
+"""Torso task-space PD (Eq. 10): desired net wrench on the CoM from q_s = [p, Theta]."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ class TorsoPD:
         rpy_d: np.ndarray,
         force_ff: np.ndarray,
     ) -> np.ndarray:
-        """F_d = Kp (q_s^d - q_s) + Kd (qdot_s^d - qdot_s) + feedforward (Eq. 13).
+        """F_d = Kp (q_s^d - q_s) + Kd (qdot_s^d - qdot_s) + feedforward (Eq. 10).
 
         Feedforward: the Reference's horizontal force and the robot's weight (m g) on z.
         The rotational error uses roll-pitch-yaw differences (small-angle: the torso is kept
@@ -49,7 +49,7 @@ class TorsoPD:
         out = [0.0] * 6
         for i in range(3):
             e_p = min(max(p_d[i] - p[i], -lim_p), lim_p)
-            out[i] = kp[i] * e_p + kd[i] * (v_d[i] - v[i])  # Eq. 13
+            out[i] = kp[i] * e_p + kd[i] * (v_d[i] - v[i])  # Eq. 10
             e_r = rpy_d[i] - rpy[i]
             if i == 2:
                 e_r = (e_r + math.pi) % (2.0 * math.pi) - math.pi  # yaw wraps
