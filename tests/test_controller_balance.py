@@ -149,3 +149,53 @@ def test_core_reports_cop_and_keeps_standing_with_the_cop_limited_law():
 def test_paper_pd_law_sends_the_pd_wrench_unchanged():
     cfg = load(ControllerConfig, overrides=['torso.law="paper_pd"'], env={})
     assert ControllerCore(cfg).balance is None
+
+
+# -- recovery step --------------------------------------------------------------------------
+def test_recovery_step_moves_the_foothold_to_capture_the_predicted_dcm():
+    from common.messages import LEFT, RIGHT
+    from services.controller.state_machine import StepInfo
+
+    cfg = load(ControllerConfig, overrides=["swing.recovery=true"], env={})
+    sim = SimCore(load(SimConfig, env={}))
+    ctl = ControllerCore(cfg)
+    st0 = sim.state()
+    ctl.kin.update(st0.qpos, st0.qvel, with_bias=True)
+    pts = ctl.kin.point_pos
+    ax, ay = (0.5 * (pts[0, :2] + pts[1, :2])).tolist()  # left (stance) foot's segment middle
+    w = ctl.omega
+    step = StepInfo(swing=RIGHT, stance=LEFT, t_start=1.0, step_index=3, s=0.5, s_rate=4.0)
+    e = math.exp(w * 0.125)  # (1 - s) / s_rate = 0.125 s to touchdown
+    # DCM now 0.2 ahead and 0.2 to the right of the stance foot; at touchdown (0.2 e, -0.2 e)
+    px, py, vx, vy = ax, ay, 0.2 * w, -0.2 * w
+    tx, ty = ax + 0.05, ay - 0.25  # the Reference's foothold
+    nx, ny = ctl._recovery(step, LEFT, tx, ty, px, py, vx, vy, 1.0, 0.0)
+    # sagittal: 0.2 e - 0.05 beyond the foothold, kept to 0.15; lateral: the DCM 0.2 e - 0.25
+    # beyond the new (right) foot, kept to 0.02 outward
+    assert nx - tx == pytest.approx(0.2 * e - 0.05 - 0.15)
+    assert ny - ty == pytest.approx(-(0.2 * e - 0.25 - 0.02))
+    assert ctl.info.foothold_shift == pytest.approx((nx - tx, ny - ty))
+    assert [p["what"] for _, p in ctl._rec_events] == ["recovery_step"]
+    # past recovery_freeze_s the shift is held whatever the state does
+    step.s = 0.9
+    assert ctl._recovery(step, LEFT, tx, ty, px, py, 0.0, 0.0, 1.0, 0.0) == (nx, ny)
+    assert len(ctl._rec_events) == 1  # reported once per step
+    # a DCM the foothold captures: no shift
+    step2 = StepInfo(swing=RIGHT, stance=LEFT, t_start=2.0, step_index=4, s=0.5, s_rate=4.0)
+    assert ctl._recovery(step2, LEFT, tx, ty, px, py, 0.0, -0.1 * w, 1.0, 0.0) == (tx, ty)
+
+
+def test_swing_target_lands_at_s_1_with_the_touchdown_speed():
+    from services.controller.swing import swing_target
+
+    p_i, p_f = np.array([0.0, -0.1, 0.01]), np.array([0.2, -0.12, 0.01])
+    pos, vel = swing_target(1.0, p_i, p_f, 0.05, 4.0, 0.0, td_speed=0.3)
+    assert pos[2] == pytest.approx(0.01) and vel[2] == pytest.approx(-0.3)
+    pos, vel = swing_target(0.0, p_i, p_f, 0.05, 4.0, 0.0, td_speed=0.3)
+    assert pos[2] == pytest.approx(0.01) and vel[2] == pytest.approx(0.0)
+    for s in (0.2, 0.7, 0.95):  # vel = dz/ds * s_rate
+        h = 1e-6
+        zp = swing_target(s + h, p_i, p_f, 0.05, 4.0, 0.0, 0.3)[0][2]
+        zm = swing_target(s - h, p_i, p_f, 0.05, 4.0, 0.0, 0.3)[0][2]
+        v = swing_target(s, p_i, p_f, 0.05, 4.0, 0.0, 0.3)[1][2]
+        assert v == pytest.approx(4.0 * (zp - zm) / (2 * h), abs=1e-6)

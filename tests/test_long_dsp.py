@@ -33,6 +33,31 @@ def test_long_dsp_walks_then_stands_without_falling():
     assert _standing_still(res) < 0.05
 
 
+# Pilot seeds of long-dsp the default controller does not survive yet (docs/controller.md,
+# "Balance law"): the held DSP asks the robot for a CoP outside its support polygon.
+LONG_DSP_FALLS = {1, 2, 3, 4, 5, 6}
+
+
+@pytest.mark.parametrize(
+    "seed",
+    [
+        pytest.param(
+            s,
+            marks=pytest.mark.xfail(
+                reason="falls in a held DSP (docs/controller.md, Balance law)", strict=False
+            ),
+        )
+        if s in LONG_DSP_FALLS
+        else s
+        for s in range(10)
+    ],
+)
+def test_long_dsp_pilot_seeds(seed):
+    res = run_scenario("long-dsp", seed=seed, stand_after_s=2.0)
+    assert not res.fell, f"seed {seed} fell at {res.fall_t:.2f} s: {res.fall_reason}"
+    assert res.final_x > 2.7
+
+
 def test_robot_stands_after_velocity_tracking():
     res = run_scenario("velocity-tracking", stand_after_s=STAND_S)
     assert not res.fell, f"fell at {res.fall_t:.2f} s: {res.fall_reason}"

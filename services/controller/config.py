@@ -86,6 +86,16 @@ class SwingConfig:
     min_foot_width: float = 0.12  # m, lateral distance between feet never below this
     max_foot_width: float = 0.45
     touchdown_descent: float = 0.01  # m the foot target sinks below ground at s = 1
+    # m/s the foot target moves down at s = 1 (swing.swing_target); 0: it arrives at rest
+    touchdown_speed: float = 0.0
+    # Recovery step: the measured DCM predicted to touchdown (stance-foot LIP) is kept within
+    # these distances of the foothold, in the heading frame, by moving the foothold
+    # (docs/controller.md, "Recovery step"). Updated until s = recovery_freeze_s, then held.
+    recovery: bool = False
+    recovery_sagittal: float = 0.15  # m, |DCM - foothold| along the heading
+    recovery_outward: float = 0.02  # m the DCM may lie beyond the new foot, outward
+    recovery_inward: float = 0.25  # m the DCM may lie inside the new foot
+    recovery_freeze_s: float = 0.8
     late_descent_speed: float = 0.3  # m/s, keep lowering the foot past s = 1 (late touchdown)
 
 

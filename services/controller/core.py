@@ -175,6 +175,10 @@ class ControllerCore:
         self.n_qp_solved = 0
         self.n_qp_failed = 0
         self.n_safe = 0
+        self._rec_key: tuple | None = None
+        self._rec_shift = (0.0, 0.0)
+        self._rec_reported = False
+        self._rec_events: list[tuple[str, dict]] = []
 
     def fault(self, reason: str) -> None:
         self.faulted = True
@@ -310,6 +314,7 @@ class ControllerCore:
             info.qp_status = QP_REUSED
 
         # -- Eq. 12 / Eq. 13-15 and the blend -------------------------------------------------
+        info.foothold_shift = (0.0, 0.0)  # set by a recovery step of a swinging leg
         q, qd, bias = kin.q, kin.qd, kin.bias
         # Eq. 12 for both legs, then Eq. 15 and the blend on the (partly) swinging ones
         tau = stance_torque(self._motor_map.JT, f, q, qd, self._q_post, self._st_kp, self._st_kd)
@@ -326,6 +331,9 @@ class ControllerCore:
                     tau_sw += bias[js]
                 tau[js] = tau_sw if w == 1.0 else (1.0 - w) * tau[js] + w * tau_sw
 
+        if self._rec_events:
+            events.extend(self._rec_events)
+            self._rec_events.clear()
         tau_m = np.dot(self.J_MJ_T, tau)
         # np.clip(tau_m, -limit, limit) as two ufuncs (np.clip dispatch costs more than the clip)
         np.maximum(tau_m, -limit, out=tau_m)
@@ -379,7 +387,9 @@ class ControllerCore:
         p_f = self._foothold(leg, st.stance, ref, robot)
         z_cl = ref.z_cl if ref is not None else self.cfg.gait.z_cl
         p_i = st.p_start
-        pos, vel = swing_target(st.s, p_i, p_f, z_cl, st.s_rate, sc.touchdown_descent)
+        pos, vel = swing_target(
+            st.s, p_i, p_f, z_cl, st.s_rate, sc.touchdown_descent, sc.touchdown_speed
+        )
         if st.late_since is not None:
             pos[2] -= sc.late_descent_speed * (t - st.late_since)
             vel[:] = 0.0
@@ -418,6 +428,8 @@ class ControllerCore:
             tx, ty = cx + dx * k, cy + dy * k
         yaw = float(kin.rpy[2])
         c, s = math.cos(yaw), math.sin(yaw)
+        if sc.recovery and st is not None:
+            tx, ty = self._recovery(st, stance, tx, ty, px, py, vx, vy, c, s)
         rx, ry = tx - sx, ty - sy
         fwd = c * rx + s * ry
         lat = -s * rx + c * ry
@@ -427,6 +439,61 @@ class ControllerCore:
         lat = sign * lat_abs
         z = st.p_start[2] if st is not None else kin.foot_pos[swing, 2]
         return np.array([sx + c * fwd - s * lat, sy + s * fwd + c * lat, z])
+
+    def _recovery(self, st, stance, tx, ty, px, py, vx, vy, c, s) -> tuple[float, float]:
+        """Recovery step: move the foothold (tx, ty) so the measured DCM, predicted to
+        touchdown with the stance foot's LIP, lies within the configured distances of it.
+
+        The shift is recomputed while s < recovery_freeze_s and held after (a foot target
+        that jumps just before touchdown would not land), reset at each step start.
+        """
+        sc = self.cfg.swing
+        key = (st.step_index, st.t_start)
+        if key != self._rec_key:
+            self._rec_key = key
+            self._rec_shift = (0.0, 0.0)
+            self._rec_reported = False
+        if st.s < sc.recovery_freeze_s:
+            pts = self.kin.point_pos
+            ax = 0.5 * (pts[2 * stance, 0] + pts[2 * stance + 1, 0])
+            ay = 0.5 * (pts[2 * stance, 1] + pts[2 * stance + 1, 1])
+            t_rem = max(0.0, (1.0 - st.s) / st.s_rate)
+            e = math.exp(self.omega * t_rem)
+            xx = ax + (px + vx / self.omega - ax) * e  # DCM at touchdown
+            xy = ay + (py + vy / self.omega - ay) * e
+            rx, ry = xx - tx, xy - ty
+            fwd = c * rx + s * ry  # DCM relative to the foothold, heading frame
+            lat = -s * rx + c * ry
+            sign = -1.0 if stance == LEFT else 1.0  # the swing foot's side
+            d_fwd = d_lat = 0.0
+            lim = sc.recovery_sagittal
+            if fwd > lim:
+                d_fwd = fwd - lim
+            elif fwd < -lim:
+                d_fwd = fwd + lim
+            out = sign * lat  # > 0: the DCM beyond the new foot, outward
+            if out > sc.recovery_outward:
+                d_lat = sign * (out - sc.recovery_outward)
+            elif out < -sc.recovery_inward:
+                d_lat = sign * (out + sc.recovery_inward)
+            self._rec_shift = (c * d_fwd - s * d_lat, s * d_fwd + c * d_lat)
+        sx, sy = self._rec_shift
+        if (sx or sy) and not self._rec_reported:
+            self._rec_reported = True
+            self._rec_events.append(
+                (
+                    "info",
+                    {
+                        "what": "recovery_step",
+                        "swing": int(st.swing),
+                        "step_index": int(st.step_index),
+                        "shift_x": round(sx, 4),
+                        "shift_y": round(sy, 4),
+                    },
+                )
+            )
+        self.info.foothold_shift = (sx, sy)
+        return tx + sx, ty + sy
 
     def _safe(
         self,
