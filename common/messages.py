@@ -613,7 +613,8 @@ class ControllerStatus(Message):
     tick_compute_time: float = 0.0  # seconds
     state: str = "stand"  # walking state machine
     # torso.law = "cop_limited": the CoP the torso PD's wrench needed and the one sent to
-    # the QP (world x, y), and whether the wrench was projected (CoP clamped, force limited)
+    # the QP (world x, y), and whether the wrench was projected (CoP clamped, force limited);
+    # zeros and False with torso.law = "paper_pd" (nothing is projected)
     cop_desired: np.ndarray = _zeros(2)
     cop: np.ndarray = _zeros(2)
     balance_saturated: bool = False

@@ -275,7 +275,9 @@ class ControllerCore:
             pts = kin.point_pos.tolist()
             ub = fz_ub.tolist()
             min_ub = self.cfg.balance.min_load * 0.5 * mg
-            feet = [(pts[2 * leg + 1], pts[2 * leg]) for leg in (LEFT, RIGHT) if ub[2 * leg] >= min_ub]
+            feet = [
+                (pts[2 * leg + 1], pts[2 * leg]) for leg in (LEFT, RIGHT) if ub[2 * leg] >= min_ub
+            ]
             br = self.balance.limit(
                 Fd, kin.com.tolist(), feet, float(kin.rpy[2]), mg, one_foot=len(feet) == 1
             )
