@@ -128,6 +128,7 @@ def compute_metrics(
     m["faults"] = len(faults)
     m["fault_reasons"] = sorted({str(e["payload"].get("reason", "")) for e in faults})
     m["packets_rejected"] = _rejected(by_kind.get("Health", []))
+    m["sim_ticks_missed_share"] = _ticks_missed(by_kind.get("Health", []), m["sim_time_s"])
     if status is not None and len(status):
         solved = status["qp_status"] == 0
         m["qp_solved_share"] = float(solved.mean())
@@ -210,6 +211,17 @@ def _touchdown_sync(events: list[dict[str, Any]]) -> dict[str, float]:
     if not diffs:
         return {"p50": float("nan"), "p99": float("nan"), "n": 0}
     return {**_pcts(np.array(diffs)), "n": len(diffs)}
+
+
+def _ticks_missed(health: list[dict[str, Any]], sim_time_s: float) -> float | None:
+    """Realtime: the share of the sim's 1 ms periods its pacer missed (overruns: periods
+    with no physics step, so sim time fell behind the wall clock); None in lockstep."""
+    sim = [h for h in health if h.get("service") == "sim"]
+    if not sim or sim_time_s <= 0.0:
+        return None
+    missed = float(sim[-1].get("counters", {}).get("overruns", 0))
+    stepped = sim_time_s / DT
+    return missed / (missed + stepped)
 
 
 def _rejected(health: list[dict[str, Any]]) -> dict[str, int]:
@@ -485,6 +497,10 @@ def _markdown(m: dict[str, Any], figures: list[str]) -> str:
     ]
     if "qp_solved_share" in m:
         lines.append(f"| QP solved | {100 * m['qp_solved_share']:.3f} % of ticks |")
+    if m.get("mode") == "realtime" and m.get("sim_ticks_missed_share") is not None:
+        lines.append(
+            f"| sim 1 ms ticks missed (realtime) | {100 * m['sim_ticks_missed_share']:.2f} % |"
+        )
         lines.append(
             f"| QP solve p50 / p99 | {m['qp_solve_ms']['p50']:.3f} / "
             f"{m['qp_solve_ms']['p99']:.3f} ms |"
