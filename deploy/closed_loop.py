@@ -101,9 +101,13 @@ def run_scenario(
     controller: ControllerConfig | None = None,
     reference: ReferenceConfig | None = None,
     overrides: Mapping[str, Sequence[str]] | None = None,
+    engage_at_s: float | None = 0.0,
 ) -> RunResult:
     """Run ``scenario`` until ``stand_after_s`` after its end (the pilot standing), or a fall,
     or ``max_s`` of simulated time (default: the scenario's duration_s + stand_after_s).
+
+    ``engage_at_s``: when the operator engages (0: before the first tick, as the launcher
+    does; None: never, the robot stands).
 
     ``overrides``: per service (SERVICES), ``table.key=value`` strings for the config loader,
     as `--set` takes them (e.g. services.pilot.variety.PilotDraw.overrides()). ``scenario`` and
@@ -130,7 +134,7 @@ def run_scenario(
     ref = ReferenceCore(reference)
     ctl = ControllerCore(controller)
     sim = SimCore(load(SimConfig, overrides=over.get("sim", ()), env={}))
-    ref.engage()  # the operator's engage, before tick 0 (as the launcher sends it)
+    engage_tick = None if engage_at_s is None else round(engage_at_s / pcfg.timing.dt)
     dt = pcfg.timing.dt
     every = max(1, pcfg.record.every)
     if max_s is None:
@@ -160,6 +164,8 @@ def run_scenario(
             f"tick {k}: the gateway rejected the pilot's packet: {verdict.reason}"
         )
         robot_prev = states[k - 1] if k >= 1 else None
+        if k == engage_tick:  # the operator's engage (the launcher's: before tick 0)
+            ref.engage()
         ro = ref.step(human, robot_prev, k, k * dt)
         _events(events, "reference", k, ro.events)
         gateway.set_command(ro.haptic, ro.haptic.tick * dt)

@@ -315,6 +315,16 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=0.0, help="wall-clock limit [s] (0: auto)")
     p.add_argument("--start-timeout", type=float, default=90.0, help="wait for liveliness [s]")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument(
+        "--engage-at",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="the operator's engage at this sim time [s] (0: before the clocks start)",
+    )
+    p.add_argument(
+        "--no-engage", action="store_true", help="never engage: the robot stands (operator's ctl)"
+    )
     add_settings_arguments(p)
 
 
@@ -354,6 +364,7 @@ def run_stack(
     config_file: str | Path | None = None,
     command: Sequence[str] | None = None,
     header: str | None = None,
+    engage_at_s: float | None = 0.0,
 ) -> RunResult:
     """Run one scenario with the whole distributed stack; returns what happened.
 
@@ -421,9 +432,11 @@ def run_stack(
         time.sleep(1.0)  # peer-to-peer links form after liveliness (gossip): let them settle
         # The operator's engage, sent before the clocks start: the reference couples the
         # pilot at its first safe moment (in lockstep that is the same tick every run).
-        reply = control(node.session, node.keys, "reference", "engage", timeout=5.0)
-        if not reply.get("ok"):
-            raise RuntimeError(f"reference did not take the engage: {reply}")
+        if engage_at_s is not None:
+            at = {"at_tick": round(engage_at_s / cfg.timing.dt)} if engage_at_s > 0 else {}
+            reply = control(node.session, node.keys, "reference", "engage", timeout=5.0, **at)
+            if not reply.get("ok"):
+                raise RuntimeError(f"reference did not take the engage: {reply}")
         for name in CLOCK_SOURCES:
             reply = control(node.session, node.keys, name, "start", timeout=5.0)
             if not reply.get("ok"):
@@ -537,6 +550,7 @@ def run_main(args: argparse.Namespace) -> int:
             sets=args.sets,
             config_file=args.config_file,
             header=f"telelocomotion run: scenario {args.scenario}, {args.mode}, writing {out}/",
+            engage_at_s=None if args.no_engage else args.engage_at,
         )
     except SettingsError as exc:
         print(f"telelocomotion run: {exc}", file=sys.stderr)

@@ -55,6 +55,13 @@ def status_main(args: argparse.Namespace) -> int:
             f"{name:<12} {'yes' if name in alive else 'no':<6} {h.state:<10} "
             f"{h.loop_rate_hz:>8.1f} {h.tick_p50_us:>8.1f} {h.tick_p99_us:>8.1f}  {counters}"
         )
+    ref = latest.get("reference")
+    if ref is not None and "engagement" in ref.counters:
+        from services.reference.engagement import STATES
+
+        code = int(ref.counters["engagement"])
+        state = STATES[code] if 0 <= code < len(STATES) else f"unknown ({code})"
+        print(f"engagement: {state} (`telelocomotion ctl reference engage` / `disengage`)")
     return 0
 
 

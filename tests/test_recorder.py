@@ -123,3 +123,13 @@ def test_killed_recorder_leaves_a_readable_file(router_endpoint, tmp_path, make_
     ]
     assert len(got) > 1000, len(got)  # everything up to the last complete chunk
     assert got == sorted(got)
+
+
+def test_a_message_stamped_before_its_clock_is_recorded_at_zero() -> None:
+    from common.keys import Keys
+    from common.messages import HapticCommand
+    from services.recorder.core import convert
+
+    keys = Keys("tello")
+    rec = convert(keys, keys.haptic, HapticCommand(tick=-1, t=-0.001).to_bytes())
+    assert rec.publish_time_ns == 0 and b'"t":-0.001' in rec.data

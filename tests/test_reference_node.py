@@ -181,3 +181,56 @@ def test_lockstep_pilot_lost_goes_on_with_the_robot_and_recovers(make_cfg):
         node.stop()
         node.join()
         drv.close()
+
+
+def test_realtime_engagement_over_control_events_and_health(make_cfg):
+    """Standby until `ctl reference engage`; then coupled with the pilot standing; the state
+    is in the reply, an Event and Health; `disengage` goes back (DESIGN 5, engagement)."""
+    from common.messages import Health
+    from tests.test_reference_engagement import PausingPilot
+
+    cfg = make_cfg(ReferenceConfig)
+    cfg.timing.mode = "realtime"
+    node = ReferenceNode(cfg)
+    drv = Driver(make_cfg(ServiceConfig))
+    health = drv.fifo_input(drv.keys.health("reference"), Health)
+    pilot = PausingPilot()
+    pilot.pauses = ((0.0, 100.0),)  # standing on the HMI
+    try:
+        node.start()
+        assert wait_until(lambda: "reference" in alive_services(drv.session, drv.keys, 0.5))
+
+        def feed(seconds: float) -> None:
+            end = time.monotonic() + seconds
+            k = 0
+            while time.monotonic() < end:
+                drv.human_pub.put(pilot.state(k))
+                drv.robot_pub.put(robot_state(k, 0.0))
+                k += 1
+                time.sleep(0.001)
+
+        feed(0.5)
+        refs = drv.refs.drain()
+        assert refs and all(r.flags & ReferenceFlags.STANDBY for r in refs)
+        reply = control(drv.session, drv.keys, "reference", "engage", timeout=2.0)
+        assert reply["ok"] and reply["engagement"] == "engaging"
+        states: list[str] = []
+        end = time.monotonic() + 20.0  # the pilot stands 0.2 s of reference ticks: coupled
+        while "engaged" not in states and time.monotonic() < end:
+            feed(0.2)
+            states += [e.payload["state"] for e in drv.events.drain() if e.kind == "engage"]
+        assert states[:2] == ["engaging", "engaged"], states
+        feed(0.1)
+        assert not drv.refs.drain()[-1].flags & ReferenceFlags.STANDBY
+        assert wait_until(lambda: any(h.counters.get("engagement") == 2 for h in health.drain()))
+        reply = control(drv.session, drv.keys, "reference", "disengage", timeout=2.0)
+        assert reply["engagement"] == "disengaging"
+        end = time.monotonic() + 20.0  # standing pilot, robot at rest: back to standby
+        while node.core.engagement.state != "standby" and time.monotonic() < end:
+            feed(0.2)
+        info = control(drv.session, drv.keys, "reference", "info", timeout=2.0)
+        assert info["engagement"] == "standby"
+    finally:
+        node.stop()
+        node.join()
+        drv.close()

@@ -27,9 +27,10 @@ def convert(keys: Keys, key: str, payload: bytes) -> Converted:
     """A wire message as recorded JSON, on its original topic. Raises DecodeError."""
     msg: Message = decode_any(payload)
     data = orjson.dumps(to_jsonable(msg))  # 30x faster than json.dumps on these arrays
-    return Converted(
-        topic=keys.unrec(key), kind=msg.KIND, data=data, publish_time_ns=int(msg.t * 1e9)
-    )
+    # MCAP times are unsigned: a message stamped before its clock began (t < 0, e.g. the
+    # reference before the robot's time is known) is recorded at 0, its own t kept in data
+    publish = int(msg.t * 1e9) if msg.t > 0.0 else 0
+    return Converted(topic=keys.unrec(key), kind=msg.KIND, data=data, publish_time_ns=publish)
 
 
 __all__ = ["Converted", "DecodeError", "convert", "subscriptions"]

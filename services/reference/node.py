@@ -11,16 +11,17 @@ it back in step. A missing RobotState is waited for (the robot side owns time).
 realtime: paced at 1/dt; each tick takes the newest HumanState and RobotState (or none),
 the core holds the last ones and declares the pilot stale after 50 ms without data. The
 inputs are aged on this process's monotonic clock; the outputs are stamped on the robot's
-time: the newest RobotState's tick plus the ticks elapsed since it arrived (before the
-first RobotState, this node's own tick count). See docs/architecture.md, "Time".
+time: the newest RobotState's tick plus the ticks elapsed since it arrived (tick -1
+before the first RobotState). See docs/architecture.md, "Time".
 
 Engagement (services/reference/engagement.py): the robot stands until `engage`; the
 launcher's `run` sends it before the clocks start. In lockstep the wait for the first
 HumanState answers control requests, so an engage sent then takes effect from tick 0.
 
-ctl ops: engage {on}, disengage, reset {tick}, standstill {on}, info. Events: engage,
-step_start, touchdown, pilot_stale, pilot_resumed (from the core), fault (lockstep
-timeouts, from the inputs). Health counters: ``engagement`` (0 standby, 1 engaging,
+ctl ops: engage {on, at_tick}, disengage {at_tick}, reset {tick}, standstill {on}, info
+(``at_tick``: armed, taken at that tick). Events: engage, step_start, touchdown,
+pilot_stale, pilot_resumed (from the core), fault (lockstep timeouts, from the inputs).
+Health counters: ``engagement`` (0 standby, 1 engaging,
 2 engaged, 3 disengaging).
 """
 
@@ -57,6 +58,8 @@ class ReferenceNode(Node):
         self.tick = 0
         self.pilot_lost = False  # lockstep: stopped waiting for the pilot
         self.last_output: ReferenceOutput | None = None
+        self._pending_engage: tuple[int, bool] | None = None  # (at tick, on)
+        self.stamp = -1  # the tick of the last outputs (realtime: on the robot's time)
 
     # -- loop -------------------------------------------------------------------------
     def _publish(self, out: ReferenceOutput) -> None:
@@ -90,6 +93,20 @@ class ReferenceNode(Node):
             self.pilot_lost = True
             self.count("pilot_lost")
             return None
+
+    def _engage(self, on: bool) -> str:
+        before = self.core.engagement.state
+        state = self.core.engage(on)
+        if state != before:
+            self.event("engage", tick=self.stamp, t=self.stamp * self.cfg.timing.dt,
+                       state=state, requested=on)  # fmt: skip
+        return state
+
+    def _take_pending(self, tick: int) -> None:
+        pending = self._pending_engage
+        if pending is not None and tick >= pending[0]:
+            self._pending_engage = None
+            self._engage(pending[1])
 
     def _first_human(self, tick: int) -> HumanState | None:
         """Lockstep start: wait for the pilot's first HumanState while answering control
@@ -126,6 +143,8 @@ class ReferenceNode(Node):
                     self.process_control()  # already a fault; keep waiting for the robot
             if lost:  # after the robot's state: a returning pilot has had time to send
                 human = self._human_lockstep(tick)
+            self.stamp = tick
+            self._take_pending(tick)
             t0 = clock()
             out = self.core.step(human, robot, tick, tick * dt)
             self.record_tick(clock() - t0)
@@ -148,7 +167,10 @@ class ReferenceNode(Node):
             if robot is not None:
                 robot_tick, robot_at = robot.tick, now
             # stamped on the robot's time (the sim's tick), aged on this clock
-            tick = self.tick if robot_at is None else robot_tick + int((now - robot_at) / dt)
+            # -1 (no tick, DESIGN 4) until the robot's time is known
+            tick = -1 if robot_at is None else robot_tick + int((now - robot_at) / dt)
+            self.stamp = tick
+            self._take_pending(tick)
             out = self.core.step(human, robot, tick, now - start)
             self.record_tick(clock() - t0)
             self._publish(out)
@@ -160,11 +182,12 @@ class ReferenceNode(Node):
         core = self.core
         if op in ("engage", "disengage"):
             on = op == "engage" and bool(args.get("on", True))
-            before = core.engagement.state
-            state = core.engage(on)
-            if state != before:
-                self.event("engage", tick=self.tick, state=state, requested=on)
-            return {"engagement": state}
+            at_tick = args.get("at_tick")
+            if at_tick is not None and int(at_tick) > self.stamp:
+                # armed: taken at that tick (lockstep: the same tick every run)
+                self._pending_engage = (int(at_tick), on)
+                return {"engagement": core.engagement.state, "at_tick": int(at_tick)}
+            return {"engagement": self._engage(on)}
         if op == "reset":
             core.reset()
             core.engagement.reset()  # a reset reference stands until engaged again

@@ -1,0 +1,204 @@
+"""Realtime, the product's mode: the whole stack paced by the wall clock, as a lab runs it.
+
+Each test runs real processes over real Zenoh and UDP on this machine, as
+`telelocomotion run --mode realtime` does (or, for the start-order tests, each service
+started by hand in a given order, as deploy/hosts/README.md does on two machines), and
+judges the run by its metrics.json (deploy/report.py), the figures a lab would read.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from common.config import ServiceConfig, ZenohConfig
+from common.node import Node, control
+from common.recording import load_by_kind
+from deploy.compose import load_compose
+from deploy.launcher import Stack, free_port, wait_tcp
+from deploy.report import write_report
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(out: Path, scenario: str, *extra: str) -> dict:
+    """`telelocomotion run --mode realtime` as a user types it; its metrics.json."""
+    cmd = [sys.executable, "-m", "deploy.cli", "run", "--mode", "realtime", "--quiet",
+           "--scenario", scenario, "--out", str(out), *extra]  # fmt: skip
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=500)
+    assert (out / "metrics.json").exists(), proc.stdout + proc.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    m["_exit"] = proc.returncode
+    m["_output"] = proc.stdout + proc.stderr
+    return m
+
+
+def moving_segments(m: dict) -> list[dict]:
+    return [s for s in m["segments"] if s["target_mps"] != 0.0]
+
+
+def test_realtime_velocity_tracking(tmp_path) -> None:
+    m = run_cli(tmp_path / "vt", "velocity-tracking")
+    assert m["_exit"] == 0 and not m["fell"], m["_output"]
+    assert m["distance_x_m"] >= 6.0
+    for seg in moving_segments(m):
+        assert abs(seg["mean_mps"] - seg["target_mps"]) <= 0.05, seg
+    assert m["qp_solved_share"] > 0.999
+    # robot and pilot events on one clock: the touchdowns pair up within a step
+    assert m["touchdown_sync_ms"]["n"] > 80 and m["touchdown_sync_ms"]["p50"] < 60.0
+    assert m["dcm_error_rms"]["sagittal"] < 0.05
+    assert m["sim_ticks_missed_share"] is not None
+
+
+def test_realtime_backward(tmp_path) -> None:
+    m = run_cli(tmp_path / "bw", "backward")
+    assert m["_exit"] == 0 and not m["fell"], m["_output"]
+    assert m["max_backward_m"] >= 2.0
+    assert abs(m["final_x_m"]) <= 0.3
+
+
+@pytest.mark.parametrize("scenario", ["stop", "step-in-place"])
+def test_realtime_no_fall(tmp_path, scenario) -> None:
+    m = run_cli(tmp_path / scenario, scenario)
+    assert m["_exit"] == 0 and not m["fell"], m["_output"]
+    assert m["sim_time_s"] > 10.0
+
+
+# -- starts in any order, as on two machines --------------------------------------------------
+ROBOT_SIDE = ("recorder", "sim", "controller", "reference")
+HUMAN_SIDE = ("hmi_gateway", "pilot")
+
+
+def run_in_order(
+    out: Path, first: tuple[str, ...], then: tuple[str, ...], gap_s: float, scenario: str,
+    engage_after_s: float, run_s: float, sets: tuple[str, ...] = (),
+) -> tuple[dict, list[dict]]:  # fmt: skip
+    """Start the router, then the services of ``first``, ``gap_s`` later those of ``then``
+    (no start gate: each runs the moment it is up), engage ``engage_after_s`` after the
+    last one, let it run ``run_s``, stop; returns the run's metrics and its events."""
+    port = free_port()
+    router = f"tcp/127.0.0.1:{port}"
+    env = {
+        "TL_ROUTER": router,
+        "TL_ROUTER_LISTEN": router,
+        "TL_HMI_PORT": str(free_port(2)),
+        "TL_OUT": str(out),
+        "TL_SCENARIO": scenario,
+        "TL_MODE": "realtime",
+        "TL_WAIT_FOR_START": "false",
+    }
+    specs = {s.name: s for s in load_compose(env, profiles={"pilot"})}
+    extra: dict[str, list[str]] = {}
+    for item in sets:
+        svc, kv = item.split(".", 1)
+        extra.setdefault(svc, []).extend(["--set", kv])
+    stack = Stack(env, out / "logs")
+    node = None
+    try:
+        stack.start(specs["router"])
+        assert wait_tcp("127.0.0.1", port, 15.0)
+        for group in (first, then):
+            for name in group:
+                spec = specs[name]
+                argv = (*spec.argv, *extra.get(name, ()))
+                stack.start(dataclasses.replace(spec, argv=argv))
+            time.sleep(gap_s if group is first else 0.0)
+        node = Node("operator", ServiceConfig(zenoh=ZenohConfig(connect=[router])))
+        time.sleep(engage_after_s)
+        reply = {}
+        for _ in range(10):  # the operator retries until the reference answers
+            reply = control(node.session, node.keys, "reference", "engage", timeout=2.0)
+            if reply.get("ok"):
+                break
+        assert reply.get("ok"), reply
+        end = time.monotonic() + run_s
+        while time.monotonic() < end:
+            assert not stack.dead(), {n: stack.log_tail(n) for n in stack.dead()}
+            time.sleep(0.2)
+    finally:
+        if node is not None:
+            node.close()
+        codes = stack.stop()
+    assert all(c == 0 for c in codes.values()), codes
+    m = write_report(out, scenario=scenario, mode="realtime")
+    return m, load_by_kind(out / "session.mcap").get("Event", [])
+
+
+# stand still, then walk (a pilot told to stand until the operator has engaged)
+STAND_THEN_WALK = """
+name = "stand-10-then-walk"
+duration_s = 22.0
+[gait]
+t_ssp = 0.30
+t_dsp = 0.08
+[[segments]]
+speed = 0.0
+duration_s = 10.0
+stand = true
+[[segments]]
+speed = 0.2
+duration_s = 10.0
+[[segments]]
+speed = 0.0
+duration_s = 2.0
+stand = true
+"""
+
+
+def _walks_only_after_engagement(m: dict, events: list[dict]) -> None:
+    assert not m["fell"]
+    assert m["max_forward_m"] > 1.0  # it walked, once engaged
+    coupled = [
+        e for e in events if e["kind"] == "engage" and e["payload"].get("state") == "engaged"
+    ]
+    assert coupled, "never coupled"
+    steps = [e for e in events if e["kind"] == "step_start" and e["source"] == "controller"]
+    assert steps and min(e["tick"] for e in steps) > coupled[0]["tick"]  # no step before
+
+
+def test_realtime_pilot_first_then_robot(tmp_path) -> None:
+    """The pilot stands on the HMI before the robot side is up; the robot comes up standing,
+    the operator engages, the pilot walks."""
+    scenario = tmp_path / "stand-10-then-walk.toml"
+    scenario.write_text(STAND_THEN_WALK)
+    m, events = run_in_order(
+        tmp_path / "pilot-first", HUMAN_SIDE, ROBOT_SIDE, gap_s=2.0, scenario=str(scenario),
+        engage_after_s=1.0, run_s=20.0,
+    )  # fmt: skip
+    _walks_only_after_engagement(m, events)
+
+
+def test_realtime_robot_first_then_pilot(tmp_path) -> None:
+    """The robot side runs (and stands, no pilot data, no steps) before the pilot's HMI."""
+    scenario = tmp_path / "stand-10-then-walk.toml"
+    scenario.write_text(STAND_THEN_WALK)
+    m, events = run_in_order(
+        tmp_path / "robot-first", ROBOT_SIDE, HUMAN_SIDE, gap_s=3.0, scenario=str(scenario),
+        engage_after_s=1.0, run_s=22.0,
+    )  # fmt: skip
+    _walks_only_after_engagement(m, events)
+
+
+def test_realtime_engaged_mid_stride(tmp_path) -> None:
+    """Engaged while the pilot steps: coupled only once it stands, then it walks."""
+    m, events = run_in_order(
+        tmp_path / "mid-stride", ROBOT_SIDE, HUMAN_SIDE, gap_s=1.0, scenario="pause",
+        engage_after_s=1.5, run_s=16.0,
+    )  # fmt: skip
+    _walks_only_after_engagement(m, events)
+    coupled = next(
+        e for e in events if e["kind"] == "engage" and e["payload"].get("state") == "engaged"
+    )
+    asked = next(
+        e for e in events if e["kind"] == "engage" and e["payload"].get("state") == "engaging"
+    )
+    assert coupled["tick"] - asked["tick"] > 300  # it waited for the pilot to stand
