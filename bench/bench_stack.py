@@ -1,4 +1,5 @@
-"""The whole distributed stack (launcher, 7 processes): real-time factor and realtime misses."""
+"""The whole distributed stack (launcher, 7 processes): real-time factor, realtime misses while
+walking and the realtime HMI -> motor chain."""
 
 from __future__ import annotations
 
@@ -112,16 +113,57 @@ def run() -> list[Row]:
                          "p50": 1e3 * m["controller_tick_ms"]["p50"],
                          "p99": 1e3 * m["controller_tick_ms"]["p99"], "unit": "us",
                          "n": int(m["sim_time_s"] * 1000)})  # fmt: skip
-        out = Path(tmp) / "realtime"
-        m = _run("stand", "realtime", out)
-        health = [h for h in load_by_kind(out / "session.mcap")["Health"] if h["service"] == "sim"]
-        last = health[-1]["counters"] if health else {}
-        ticks = max(1, int(m["sim_time_s"] * 1000))
-        missed = int(last.get("overruns", 0))
-        rows.append({
-            "name": "realtime: share of sim ticks that missed 1 ms",
-            "p50": 100.0 * missed / ticks, "p99": 100.0 * missed / ticks, "unit": "%",
-            "n": ticks, "note": f"{missed} missed; fell={m['fell']}; rtf {m['rtf']:.2f}",
-        })  # fmt: skip
-        print(json.dumps({k: m[k] for k in ("sim_time_s", "rtf", "fell")}))
+        rows += _realtime(Path(tmp))
     return rows
+
+
+def _realtime(tmp: Path) -> list[Row]:
+    """Realtime, the product's mode: ticks missed while walking, and the HMI -> motor chain."""
+    rows: list[Row] = []
+    out = tmp / "realtime-walk"
+    m = _run("velocity-tracking", "realtime", out)
+    share = m.get("sim_ticks_missed_share") or 0.0
+    rows.append({
+        "name": "realtime: share of sim 1 ms ticks missed while walking (velocity-tracking)",
+        "p50": 100.0 * share, "p99": 100.0 * share, "unit": "%",
+        "n": int(m["sim_time_s"] * 1000), "target": "< 1 %",
+        "note": f"walked {m['distance_x_m']:.2f} m; fell={m['fell']}; rtf {m['rtf']:.2f}",
+    })  # fmt: skip
+    print(json.dumps({k: m[k] for k in ("sim_time_s", "rtf", "fell", "distance_x_m")}))
+    os.environ["TELE_RECORD__EVERY"] = "1"  # every message, for the chain's receive times
+    try:
+        out = tmp / "realtime-latency"
+        _run("step-in-place", "realtime", out)
+        rows.extend(_realtime_chain(out / "session.mcap"))
+    finally:
+        del os.environ["TELE_RECORD__EVERY"]
+    return rows
+
+
+def _realtime_chain(mcap: Path) -> list[Row]:
+    """HumanState -> the first Reference after it -> the first MotorCommand after that, by
+    the recorder's receive times (one host, one clock): the HMI sample's way to the motors
+    in realtime, where nobody waits for anybody (add the gateway's packet -> HumanState)."""
+    by = load_by_kind(mcap)
+
+    def times(kind: str, topic_end: str) -> np.ndarray:
+        return np.sort([m["_log_ns"] for m in by[kind] if m["_topic"].endswith(topic_end)])
+
+    human = times("HumanState", "/human/state")
+    ref = times("Reference", "/reference")
+    cmd = times("MotorCommand", "/robot/command")
+    i = np.searchsorted(ref, human, side="right")
+    ok = i < ref.size
+    r = ref[i[ok]]
+    j = np.searchsorted(cmd, r, side="right")
+    ok2 = j < cmd.size
+    lat = (cmd[j[ok2]] - human[ok][ok2]) / 1e3
+    if lat.size == 0:
+        return []
+    return [{
+        "name": "realtime e2e HumanState -> next Reference -> next MotorCommand",
+        "p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
+        "unit": "us", "n": int(lat.size),
+        "note": "recorder receive times, record.every = 1 (step-in-place); add the gateway's "
+        "packet -> HumanState row for the whole HMI packet -> motor command",
+    }]  # fmt: skip
