@@ -17,7 +17,16 @@ from services.pilot.node import make_core
 from services.pilot.scenario import SCENARIO_DIR, TargetTrajectory, load_scenario
 
 DT = 0.001
-NAMES = ("velocity-tracking", "backward", "stand", "step-in-place", "stop", "long-dsp")
+NAMES = (
+    "velocity-tracking",
+    "backward",
+    "stand",
+    "step-in-place",
+    "stop",
+    "long-dsp",
+    "stand-then-walk",
+    "pause",
+)
 
 
 def _core(scenario: str = "velocity-tracking", seed: int = 0, **body) -> PilotCore:

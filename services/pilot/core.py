@@ -108,6 +108,7 @@ class PilotCore:
         self.robot_x0: float | None = None
         self.done = False
         self._force = (0.0, 0.0)  # the last finite haptic force [N]
+        self._has_stand = any(seg.stand for seg in scenario.segments)
 
     def step(
         self,
@@ -151,6 +152,13 @@ class PilotCore:
                 self.body.stop_requested = True  # finish this step, then stand
             if self.done:
                 v_want = 0.0
+            elif self._has_stand:
+                # a stand segment: finish this step, stand upright (no speed asked, no
+                # lean) until the next segment, then step again (human.set_standing)
+                standing = self.target.standing(ts)
+                self.body.set_standing(standing)
+                if standing:
+                    v_want = 0.0
             lean = self.mapping.lean_for(v_want) if self.body.stepping else 0.0
             if not math.isfinite(lean):
                 lean = 0.0

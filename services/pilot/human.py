@@ -136,6 +136,7 @@ class HumanModel:
         self.plan = self._draw_plan(first=True)
         self.step_count = 0
         self.stop_requested = False
+        self.standing = False  # a stand segment holds the pilot (see set_standing)
         self.z_cl_log: list[float] = []  # per step, for tests and docs
         self.t_ssp_log: list[float] = []
         self.t_dsp_log: list[float] = []
@@ -158,6 +159,24 @@ class HumanModel:
             float(r.normal(0.0, self.p.placement_noise)),
             float(r.normal(0.0, self.p.placement_noise)),
         )
+
+    def set_standing(self, on: bool) -> None:
+        """A scenario's stand segment: finish the step in progress, then stand on both
+        feet with the CoM held between them (as after the scenario); when it ends, start
+        stepping again from standing: a first-step DSP (``start_dsp_s``) whose last
+        0.25 s shifts the weight toward the next stance foot. Only a stepping gait."""
+        if on == self.standing or not self.gait.stepping:
+            return
+        self.standing = on
+        if on:
+            self.stop_requested = True
+            return
+        self.stop_requested = False
+        if self.phase == DSP:  # standing: step initiation, as from the start
+            self.phase_t = 0.0
+            self.step_count = 0
+            self.plan = self._draw_plan(first=True)
+        # (still in the swing it was finishing: that step goes on as usual)
 
     def _lags(self, dt: float) -> None:
         """The per-tick factors of the drift and of the two lags (once per dt)."""

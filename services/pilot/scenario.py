@@ -43,9 +43,12 @@ class PilotSpec:
 
 @dataclass(frozen=True)
 class Segment:
-    speed: float  # target speed [m/s] (robot world)
+    speed: float = 0.0  # target speed [m/s] (robot world); required unless stand
     distance: float | None = None  # ends after this |distance| [m] ...
     duration_s: float | None = None  # ... or after this time [s]
+    # the pilot stands still on both feet (finishes its step, then no steps, upright:
+    # no lean) until a segment without stand begins; the target holds (speed 0)
+    stand: bool = False
 
     @property
     def length_s(self) -> float:
@@ -120,6 +123,10 @@ def load_scenario(name_or_path: str) -> Scenario:
     segments = []
     for i, seg in enumerate(raw.get("segments", [])):
         s = _table(Segment, seg, f"{where} segments[{i}]")
+        if s.stand and s.speed != 0.0:
+            raise ConfigError(f"{where} segments[{i}]: a stand segment has speed 0")
+        if not s.stand and isinstance(seg, dict) and "speed" not in seg:
+            raise ConfigError(f"{where} segments[{i}]: no speed (only a stand segment may omit it)")
         if (s.distance is None) == (s.duration_s is None):
             raise ConfigError(f"{where} segments[{i}]: give exactly one of distance, duration_s")
         if s.distance is not None and s.speed == 0.0:
@@ -244,6 +251,12 @@ class TargetTrajectory:
                 SegmentEvent("done", len(self.starts), self.end_t + self.t_offset, 0.0, x_end)
             )
         return out
+
+    def standing(self, t: float) -> bool:
+        """The segment at scenario time t asks the pilot to stand (False after the end)."""
+        if t >= self.end_t:
+            return False
+        return self.scenario.segments[self.segment_at(t)].stand
 
     @property
     def done(self) -> bool:
