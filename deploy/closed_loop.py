@@ -188,7 +188,7 @@ def run_scenario(
     return RunResult(False, None, "", done_t, x0, trace, dt, events)
 
 
-_KEPT_EVENTS = ("touchdown", "step_start", "fall", "fault")
+_KEPT_EVENTS = ("touchdown", "step_start", "fall", "fault", "engage")
 
 
 def _events(out: list[dict[str, Any]], source: str, tick: int, events) -> None:
