@@ -1,0 +1,298 @@
+"""Two machines, for real: the HMI PC and the simulation PC as two network namespaces.
+
+Two namespaces joined by a veth pair (10.231.N.0/30, N drawn per run) stand in for the lab's
+two PCs. Every process is started with the commands of deploy/hosts/README.md, in its order,
+in realtime, from the namespace of its machine; the test is the operator: it starts the sim's
+clock, engages the reference while the pilot (``stand-then-walk``, over ``tello-hmi`` at
+1 kHz) stands, and after the walk stops everything in the README's reverse order.
+
+Needs root and ``ip netns`` (skipped otherwise); slow (about a minute, one realtime stack).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = str(ROOT / ".venv" / "bin" / "python") if (ROOT / ".venv").exists() else sys.executable
+SIM_TOML = "deploy/hosts/sim-pc.toml"
+HMI_TOML = "deploy/hosts/hmi-pc.toml"
+
+
+def _netns_available() -> str | None:
+    """None when the test can run, else why not."""
+    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+        return "needs root (network namespaces)"
+    if shutil.which("ip") is None:
+        return "needs iproute2's `ip`"
+    probe = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        return f"`ip netns` is not available: {probe.stderr.strip()}"
+    return None
+
+
+_why_not = _netns_available()
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(_why_not is not None, reason=f"two-host test: {_why_not}"),
+]
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, text=True)
+
+
+@pytest.fixture
+def two_hosts():
+    """(sim namespace, its address, hmi namespace, its address); deleted afterwards."""
+    tag = f"{os.getpid() % 100000}{random.randrange(1000):03d}"
+    sim, hmi = f"tl-sim-{tag}", f"tl-hmi-{tag}"
+    veth_s, veth_h = f"tls{tag}"[:15], f"tlh{tag}"[:15]
+    n = random.randrange(256)
+    sim_ip, hmi_ip = f"10.231.{n}.1", f"10.231.{n}.2"
+    made: list[str] = []
+    try:
+        for ns in (sim, hmi):
+            _ip("netns", "add", ns)
+            made.append(ns)
+        _ip("link", "add", veth_s, "netns", sim, "type", "veth", "peer", "name", veth_h,
+            "netns", hmi)  # fmt: skip
+        for ns, dev, addr in ((sim, veth_s, sim_ip), (hmi, veth_h, hmi_ip)):
+            _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
+            _ip("-n", ns, "link", "set", dev, "up")
+            _ip("-n", ns, "link", "set", "lo", "up")
+        yield sim, sim_ip, hmi, hmi_ip
+    finally:
+        for ns in made:  # deleting a namespace deletes its end of the veth pair, and the pair
+            subprocess.run(["ip", "netns", "delete", ns], capture_output=True)
+
+
+class Host:
+    """Processes started in one namespace, logs in tmp_path."""
+
+    def __init__(self, ns: str, logs: Path) -> None:
+        self.ns, self.logs = ns, logs
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def cmd(self, *args: str) -> list[str]:
+        return ["ip", "netns", "exec", self.ns, PY, "-m", "deploy.cli", *args]
+
+    def start(self, name: str, *args: str) -> subprocess.Popen:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        with open(self.logs / f"{name}.log", "wb") as log:
+            p = subprocess.Popen(
+                self.cmd(*args), cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env
+            )
+        self.procs[name] = p
+        return p
+
+    def run(self, *args: str, timeout: float = 20.0) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            self.cmd(*args), cwd=ROOT, capture_output=True, text=True, timeout=timeout
+        )
+
+    def operator(self, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+        """`telelocomotion ARGS` (deploy.cli.main) with the session given 0.3 s to learn the
+        routes before it queries: `ctl` queries as soon as its session opens, before the
+        route to the service's queryable exists, and gets an immediate "no reply" across
+        hosts (measured here: 0 s fails every time, 0.2 s always works). Remove once
+        deploy/status.py waits for the routes itself."""
+        code = (
+            "import sys, time\n"
+            "import deploy.status as st\n"
+            "_open = st._session\n"
+            "def _settled(router):\n"
+            "    s = _open(router)\n"
+            "    time.sleep(0.3)\n"
+            "    return s\n"
+            "st._session = _settled\n"
+            "from deploy.cli import main\n"
+            "sys.exit(main(sys.argv[1:]))\n"
+        )
+        cmd = ["ip", "netns", "exec", self.ns, PY, "-c", code, *args]
+        return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def _ctl(host: Host, router: str, service: str, op: str, *args: str, tries: int = 8) -> dict:
+    """`telelocomotion ctl` from a namespace.
+
+    A fresh ctl session queries at once, and its first query can go out before the route
+    to the service's queryable exists (an immediate "no reply": measured here, a 0.2 s
+    wait after opening the session is enough). The ops used here are idempotent: retry.
+    """
+    reply: dict = {}
+    for _ in range(tries):
+        try:
+            r = host.operator("ctl", service, op, *args, "--router", router)
+        except subprocess.TimeoutExpired:
+            reply = {"ok": False, "error": "no reply: ctl took over 60 s"}
+            continue
+        try:
+            reply = json.loads(r.stdout)
+        except ValueError:
+            reply = {"ok": False, "error": f"rc {r.returncode}: {r.stdout} {r.stderr}"}
+        if "no reply" not in str(reply.get("error", "")):
+            break
+        time.sleep(0.2)
+    return reply
+
+
+def _wait_alive(host: Host, router: str, name: str, proc: subprocess.Popen, within: float = 30.0):
+    """A service is up when it answers its `status` control request."""
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, f"{name} exited with {proc.returncode}"
+        if _ctl(host, router, name, "status", tries=1).get("ok"):
+            return
+        time.sleep(0.3)
+    raise AssertionError(f"{name} not up within {within} s")
+
+
+def _tails(logs: Path, n: int = 40) -> str:
+    out = []
+    for f in sorted(logs.glob("*.log")):
+        lines = f.read_text(errors="replace").splitlines()[-n:]
+        out.append(f"----- {f.name} (last {len(lines)} lines)\n" + "\n".join(lines))
+    return "\n".join(out)
+
+
+def test_two_hosts_stand_engage_walk(two_hosts, tmp_path) -> None:
+    sim_ns, sim_ip, hmi_ns, _hmi_ip = two_hosts
+    logs = tmp_path / "logs"
+    run = tmp_path / "run"
+    logs.mkdir()
+    run.mkdir()
+    router = f"tcp/{sim_ip}:7447"
+    sim, hmi = Host(sim_ns, logs), Host(hmi_ns, logs)
+    connect = f'zenoh.connect=["{router}"]'
+    rt = ("--mode", "realtime")
+    timings: dict[str, float] = {}
+    ok = False
+    try:
+        # -- sim PC (deploy/hosts/README.md): the router, then the services ----------------
+        p = sim.start("router", "router", "--listen", "tcp/0.0.0.0:7447")
+        deadline = time.monotonic() + 15
+        while "listening" not in (logs / "router.log").read_text():
+            assert p.poll() is None and time.monotonic() < deadline, "router did not start"
+            time.sleep(0.1)
+        per_service = {
+            "recorder": [f'recorder.path="{run / "session.mcap"}"'],
+            "sim": ["timing.wait_for_start=true"],
+            "controller": [],
+            "reference": [],
+        }
+        for name, sets in per_service.items():
+            args = ["service", name, "--config", SIM_TOML, *rt, "--set", connect]
+            for s in sets:
+                args += ["--set", s]
+            _wait_alive(sim, router, name, sim.start(name, *args))
+        # the robot's clock starts once its controller listens (README: `ctl sim start`)
+        reply = _ctl(sim, router, "sim", "start")
+        assert reply.get("ok"), reply
+        t_clock = time.monotonic()
+        # -- HMI PC: the gateway, then the virtual pilot as the cRIO (tello-hmi, 1 kHz) ----
+        codec = "codec.name=tello-hmi"
+        hmi_args = ["--config", HMI_TOML, *rt, "--set", connect, "--set", codec]
+        _wait_alive(hmi, router, "hmi_gateway",
+                    hmi.start("hmi_gateway", "service", "hmi_gateway", *hmi_args))  # fmt: skip
+        pilot = hmi.start(
+            "pilot", "service", "pilot", *hmi_args, "--set", "pilot.scenario=stand-then-walk"
+        )
+        t_pilot = time.monotonic()  # the scenario's clock, within the pilot's start-up
+        _wait_alive(hmi, router, "pilot", pilot)
+        timings["pilot_up_s"] = time.monotonic() - t_pilot
+        # -- the operator engages while the pilot stands (its first 5 s) -------------------
+        reply = _ctl(sim, router, "reference", "engage")
+        assert reply.get("ok"), reply
+        t_engage = time.monotonic()
+        timings["engage_sent_s"] = t_engage - t_pilot
+        engagement = -1
+        while time.monotonic() - t_engage < 15:
+            h = _ctl(sim, router, "reference", "status").get("health", {})
+            engagement = h.get("counters", {}).get("engagement", -1)
+            if engagement == 2:
+                break
+            time.sleep(0.2)
+        assert engagement == 2, f"reference engagement {engagement} (2 = engaged)"
+        timings["engaged_s"] = time.monotonic() - t_pilot
+        # the walk: 5 s standing, then 20 s at 0.2 m/s; 2 s more to see it end
+        time.sleep(max(0.0, t_pilot + 27.0 - time.monotonic()))
+        status = sim.operator("status", "--router", router, "--wait", "1.5")
+        print(status.stdout)
+        gw = _ctl(hmi, router, "hmi_gateway", "status").get("health", {})
+        ref = _ctl(sim, router, "reference", "status").get("health", {})
+        gw_counters = gw.get("counters", {})
+        assert gw_counters.get("packets_accepted", 0) > 20000, gw_counters
+        assert gw_counters.get("packets_rejected") == 0, gw_counters
+        assert ref.get("counters", {}).get("engagement") == 2, ref
+        timings["run_s"] = time.monotonic() - t_clock
+        # -- the operator disengages: the robot comes to rest, the reference stands by ------
+        reply = _ctl(sim, router, "reference", "disengage")
+        assert reply.get("ok"), reply
+        t_dis = time.monotonic()
+        while time.monotonic() - t_dis < 15:
+            h = _ctl(sim, router, "reference", "status").get("health", {})
+            engagement = h.get("counters", {}).get("engagement", -1)
+            if engagement == 0:
+                break
+            time.sleep(0.2)
+        assert engagement == 0, f"reference engagement {engagement} after disengage (0 = standby)"
+        timings["standby_after_disengage_s"] = time.monotonic() - t_dis
+        # -- stop, in the README's reverse order --------------------------------------------
+        order = [(hmi, "pilot"), (hmi, "hmi_gateway"), (sim, "reference"), (sim, "controller"),
+                 (sim, "sim"), (sim, "recorder"), (sim, "router")]  # fmt: skip
+        codes = {}
+        for host, name in order:
+            proc = host.procs[name]
+            proc.send_signal(signal.SIGTERM)
+            t0 = time.monotonic()
+            try:
+                codes[name] = proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                codes[name] = "timeout"
+            timings[f"stop_{name}_s"] = round(time.monotonic() - t0, 2)
+        assert all(c == 0 for c in codes.values()), codes
+        assert all(timings[f"stop_{n}_s"] < 5.0 for _h, n in order), timings
+        # -- what was recorded: the walk, no fall, the codec ------------------------------------
+        gw_log = (logs / "hmi_gateway.log").read_text()
+        assert "codec tello-hmi" in gw_log
+        rep = subprocess.run(
+            [PY, "-m", "deploy.cli", "report", str(run)],
+            cwd=ROOT, capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert rep.returncode == 0, rep.stdout + rep.stderr
+        metrics = json.loads((run / "metrics.json").read_text())
+        print("distance_x_m", metrics["distance_x_m"], "rtf", metrics.get("rtf"))
+        from common.recording import load_by_kind
+
+        by_kind = load_by_kind(run / "session.mcap")
+        falls = [e for e in by_kind.get("Event", []) if e["kind"] == "fall"]
+        assert not falls, falls
+        assert not metrics["fell"]
+        assert metrics["distance_x_m"] >= 3.0, metrics["distance_x_m"]
+        ok = True
+    finally:
+        for host in (hmi, sim):
+            for proc in host.procs.values():
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGTERM)
+        for host in (hmi, sim):
+            for proc in host.procs.values():
+                try:
+                    proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+        print("timings [s]", json.dumps({k: round(v, 2) for k, v in timings.items()}))
+        if not ok:
+            print(_tails(logs))
