@@ -185,11 +185,17 @@ def test_two_hosts_stand_engage_walk(two_hosts, tmp_path) -> None:
         while "listening" not in (logs / "router.log").read_text():
             assert p.poll() is None and time.monotonic() < deadline, "router did not start"
             time.sleep(0.1)
+        # Both "PCs" share this machine's 2 cores: the normal policy, not the host files'
+        # SCHED_FIFO (measured here: at FIFO, pinned as compose.yaml pins, a service waits
+        # behind another of its CPU, the pilot's packets gap 50 ms and the robot fell in both
+        # runs; at the normal policy it fell in 2 runs of 4, both under a load average of 6-7
+        # from other work on the machine).
+        robot_cpu = human_cpu = "timing.rt_priority=0"
         per_service = {
-            "recorder": [f'recorder.path="{run / "session.mcap"}"'],
-            "sim": ["timing.wait_for_start=true"],
-            "controller": [],
-            "reference": [],
+            "recorder": [f'recorder.path="{run / "session.mcap"}"', human_cpu],
+            "sim": ["timing.wait_for_start=true", robot_cpu],
+            "controller": [robot_cpu],
+            "reference": [human_cpu],
         }
         for name, sets in per_service.items():
             args = ["service", name, "--config", SIM_TOML, *rt, "--set", connect]
@@ -203,30 +209,34 @@ def test_two_hosts_stand_engage_walk(two_hosts, tmp_path) -> None:
         # -- HMI PC: the gateway, then the virtual pilot as the cRIO (tello-hmi, 1 kHz) ----
         codec = "codec.name=tello-hmi"
         hmi_args = ["--config", HMI_TOML, *rt, "--set", connect, "--set", codec]
+        hmi_args += ["--set", human_cpu]
         _wait_alive(hmi, router, "hmi_gateway",
                     hmi.start("hmi_gateway", "service", "hmi_gateway", *hmi_args))  # fmt: skip
         pilot = hmi.start(
             "pilot", "service", "pilot", *hmi_args, "--set", "pilot.scenario=stand-then-walk"
         )
-        t_pilot = time.monotonic()  # the scenario's clock, within the pilot's start-up
-        _wait_alive(hmi, router, "pilot", pilot)
-        timings["pilot_up_s"] = time.monotonic() - t_pilot
-        # -- the operator engages while the pilot stands (its first 5 s) -------------------
+        t_pilot = time.monotonic()  # the scenario's clock starts within its start-up
+        # -- the operator engages at once: the pilot stands its first 5 s, and the reference
+        # couples it at the first safe moment of that stand (pilot data fresh, in DSP for
+        # 0.2 s, near still). (A `ctl` is a fresh Python process: seconds on this machine.)
         reply = _ctl(sim, router, "reference", "engage")
         assert reply.get("ok"), reply
         t_engage = time.monotonic()
         timings["engage_sent_s"] = t_engage - t_pilot
+        _wait_alive(hmi, router, "pilot", pilot)
+        t_up = time.monotonic()  # the pilot's loop (and scenario) runs, at the latest
+        timings["pilot_up_s"] = t_up - t_pilot
         engagement = -1
-        while time.monotonic() - t_engage < 15:
+        while time.monotonic() - t_engage < 20:
             h = _ctl(sim, router, "reference", "status").get("health", {})
             engagement = h.get("counters", {}).get("engagement", -1)
             if engagement == 2:
                 break
-            time.sleep(0.2)
+            time.sleep(0.5)
         assert engagement == 2, f"reference engagement {engagement} (2 = engaged)"
         timings["engaged_s"] = time.monotonic() - t_pilot
-        # the walk: 5 s standing, then 20 s at 0.2 m/s; 2 s more to see it end
-        time.sleep(max(0.0, t_pilot + 27.0 - time.monotonic()))
+        # the walk: 5 s standing, then 20 s at 0.2 m/s; 1 s more to see it end
+        time.sleep(max(0.0, t_up + 26.0 - time.monotonic()))
         status = sim.operator("status", "--router", router, "--wait", "1.5")
         print(status.stdout)
         gw = _ctl(hmi, router, "hmi_gateway", "status").get("health", {})
