@@ -260,14 +260,19 @@ def two_step_to(
     """Step lengths (u0, u1) that take the pre-impact state to any target in two steps.
 
     Solves x_2 = A^2 x_0 + A B u_0 + B u_1 = x_target (Eq. 5); the S2S pair is
-    controllable, so the 2x2 system is regular for T_SSP > 0. Apply u0 now, re-solve next
-    step (receding horizon): then u1 is recomputed from the measured state.
+    controllable, so the 2x2 system is regular for T_SSP > 0 (NaNs where it is not: the
+    caller falls back). Apply u0 now, re-solve next step (receding horizon): then u1 is
+    recomputed from the measured state.
     """  # Eq. 5
     A, B = s2s_matrices(omega, t_ssp, t_dsp)
     x0 = np.array([x_minus, xd_minus])
     rhs = np.array([x_target, xd_target]) - A @ (A @ x0)
     M = np.column_stack((A @ B, B))
-    u0, u1 = np.linalg.solve(M, rhs)
+    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    if not (math.isfinite(det) and abs(det) > 1e-12):  # T_SSP -> 0: no two-step solution
+        return math.nan, math.nan
+    u0 = (rhs[0] * M[1, 1] - M[0, 1] * rhs[1]) / det  # Cramer's rule: no LinAlgError
+    u1 = (M[0, 0] * rhs[1] - rhs[0] * M[1, 0]) / det
     return float(u0), float(u1)
 
 

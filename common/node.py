@@ -965,16 +965,30 @@ def load_service_config(
 def control(
     session: zenoh.Session, keys: Keys, service: str, op: str, timeout: float = 2.0, **args: Any
 ) -> dict:
-    """Send a control request to a service's queryable; returns its reply (or an error map)."""
+    """Send a control request to a service's queryable; returns its reply (or an error map).
+
+    A session just opened may have no route to the queryable yet (seen across hosts: the
+    first query of a fresh session gets no reply), so a request that gets no reply is sent
+    again until ``timeout``: attempts of 0.3 s, then of what is left. A service answers
+    from its loop, within a tick; an operation repeated this way is one that never reached
+    it (or whose reply was lost), and every control op is safe to repeat except ``push``.
+    """
     payload = msgpack.packb({"op": op, "args": _plain(args)}, use_bin_type=True)
-    for reply in session.get(keys.ctl(service), payload=payload, timeout=timeout):
-        if reply.ok is not None:
-            try:
-                return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
-            except Exception as exc:
-                return {"ok": False, "error": f"bad reply: {exc}"}
-        return {"ok": False, "error": str(reply.err.payload.to_string())}
-    return {"ok": False, "error": f"no reply from {service} within {timeout} s"}
+    deadline = time.monotonic() + timeout
+    attempt = min(0.3, timeout)
+    while True:
+        for reply in session.get(keys.ctl(service), payload=payload, timeout=attempt):
+            if reply.ok is not None:
+                try:
+                    return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
+                except Exception as exc:
+                    return {"ok": False, "error": f"bad reply: {exc}"}
+            return {"ok": False, "error": str(reply.err.payload.to_string())}
+        left = deadline - time.monotonic()
+        if left <= 0.01 or op == "push":
+            return {"ok": False, "error": f"no reply from {service} within {timeout} s"}
+        time.sleep(min(0.05, left))  # no route yet answers at once: do not spin
+        attempt = max(0.01, deadline - time.monotonic())
 
 
 def alive_services(session: zenoh.Session, keys: Keys, timeout: float = 1.0) -> set[str]:

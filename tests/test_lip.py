@@ -263,3 +263,17 @@ def test_dsp_hold_never_diverges_with_the_dcm_beyond_the_feet():
     # DCM 0.05 + 0.6 / 3.06 = 0.25, beyond a CoP range that ends at 0.15: held there
     x, xd = _hold(0.05, 0.6, 0.0, (-0.05, 0.15), omega, 4.0)
     assert x == pytest.approx(0.05 + 0.6 / omega, abs=1e-3) and abs(xd) < 1e-3
+
+
+def test_two_step_to_is_nan_not_an_error_without_an_ssp():
+    u0, u1 = lip.two_step_to(0.01, 0.1, 0.0, 0.0, 4.11, 0.0, 0.08)
+    assert math.isnan(u0) and math.isnan(u1)
+
+
+def test_frontal_plan_never_gives_a_nan_step():
+    from services.reference.frontal_model import FrontalModel
+
+    fm = FrontalModel()
+    fm.start(4.11, True, 0.0, 0.0, 0.126, -0.126, 1, 0.2, (0.06, 0.4))
+    fm.plan(0, 0.0, 0.0, 0.08)  # a zero SSP estimate
+    assert math.isfinite(fm.step) and 0.06 <= abs(fm.step) <= 0.4

@@ -647,11 +647,13 @@ class ReferenceCore:
         zero haptic force with the FAULT flag, and report it; nothing raises into a loop."""
         self.n_out += 1
         self.nonfinite += 1
-        last = self.last_valid if self.last_valid is not None else Reference()
-        flags = last.flags & ~ReferenceFlags.STANDSTILL  # STANDSTILL is of this tick
-        if at_rest:
-            flags |= ReferenceFlags.STANDSTILL
-        ref = last.replace(seq=self.n_out, tick=tick, t=t, flags=flags)
+        last = self.last_valid
+        ref = None  # nothing valid yet: send none (the controller stands on its own)
+        if last is not None:
+            flags = last.flags & ~ReferenceFlags.STANDSTILL  # STANDSTILL is of this tick
+            if at_rest:
+                flags |= ReferenceFlags.STANDSTILL
+            ref = last.replace(seq=self.n_out, tick=tick, t=t, flags=flags)
         haptic = HapticCommand(
             seq=self.n_out, tick=tick, t=t, limits=self.haptic_limits, flags=HapticFlags.FAULT
         )

@@ -31,7 +31,10 @@ class FrontalModel:
     the feet (critically damped, ``settle_tau`` s), where a DSP can hold it.
     """
 
+    MIN_T_SSP = 0.05  # s, the shortest SSP a plan assumes
+
     def __init__(self, settle_tau: float = 0.15) -> None:
+        self.bad_plans = 0  # plans that were not finite (replaced by the nominal width)
         self.active = False
         self.settle_tau = settle_tau
         self.omega = 1.0
@@ -116,6 +119,7 @@ class FrontalModel:
         y_pre, yd_pre = lip.ssp_flow(self.y, self.yd, self.omega, max(remaining, 0.0))
         side = -1.0 if stance == LEFT else 1.0  # the swing foot's side
         lo, hi = self.limits
+        t_ssp = max(t_ssp, self.MIN_T_SSP)  # Eq. 5 degenerates (one step, no SSP) at 0
         if self.stage == 0:
             y_rest = side * 0.5 * self.width  # CoM half a width inside the stance foot
             u, _ = lip.two_step_to(y_pre, yd_pre, y_rest, 0.0, self.omega, t_ssp, t_dsp)
@@ -124,6 +128,9 @@ class FrontalModel:
             u = -(A[1, 0] * y_pre + A[1, 1] * yd_pre) / B[1]
         else:
             u = 2.0 * y_pre
+        if not math.isfinite(u):  # never a NaN foothold: the nominal width instead
+            self.bad_plans += 1
+            u = side * self.width
         self.step = side * min(max(side * u, lo), hi)  # on the swing side, within limits
 
     @property

@@ -27,6 +27,7 @@ Health counters: ``engagement`` (0 standby, 1 engaging,
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Any
 
@@ -36,6 +37,8 @@ from common.node import LockstepTimeout, Node, Pacer
 from .config import ReferenceConfig
 from .core import ReferenceCore, ReferenceOutput
 from .engagement import STATE_CODE
+
+log = logging.getLogger(__name__)
 
 
 class ReferenceNode(Node):
@@ -60,6 +63,7 @@ class ReferenceNode(Node):
         self.last_output: ReferenceOutput | None = None
         self._pending_engage: tuple[int, bool] | None = None  # (at tick, on)
         self.stamp = -1  # the tick of the last outputs (realtime: on the robot's time)
+        self._core_failing = False
 
     # -- loop -------------------------------------------------------------------------
     def _publish(self, out: ReferenceOutput) -> None:
@@ -93,6 +97,21 @@ class ReferenceNode(Node):
             self.pilot_lost = True
             self.count("pilot_lost")
             return None
+
+    def _step(self, human, robot, tick: int, t: float) -> ReferenceOutput:
+        """The core's tick; a bug in it (it should not raise) holds the last Reference with
+        zero haptic force and one fault event per episode, instead of killing the loop."""
+        try:
+            out = self.core.step(human, robot, tick, t)
+        except Exception as exc:
+            self.count("core_errors")
+            if not self._core_failing:
+                log.exception("reference core raised at tick %d", tick)
+                self.fault("reference core error", error=f"{type(exc).__name__}: {exc}")
+            self._core_failing = True
+            return self.core._hold_last(tick, tick * self.cfg.timing.dt, False)
+        self._core_failing = False
+        return out
 
     def _engage(self, on: bool) -> str:
         before = self.core.engagement.state
@@ -146,7 +165,7 @@ class ReferenceNode(Node):
             self.stamp = tick
             self._take_pending(tick)
             t0 = clock()
-            out = self.core.step(human, robot, tick, tick * dt)
+            out = self._step(human, robot, tick, tick * dt)
             self.record_tick(clock() - t0)
             self._publish(out)
             self.tick = tick + 1
@@ -171,7 +190,7 @@ class ReferenceNode(Node):
             tick = -1 if robot_at is None else robot_tick + int((now - robot_at) / dt)
             self.stamp = tick
             self._take_pending(tick)
-            out = self.core.step(human, robot, tick, now - start)
+            out = self._step(human, robot, tick, now - start)
             self.record_tick(clock() - t0)
             self._publish(out)
             self.tick += 1
