@@ -122,7 +122,7 @@ class EngageConfig:
     min_dsp_s: float = 0.2
     # ... with its CoM on the HMI near still: sagittal and lateral speed below these [m/s]
     # (a pilot who keeps stepping is coupled when it pauses: docs/reference.md)
-    max_pilot_speed: float = 0.1
+    max_pilot_speed: float = 0.05
     max_pilot_lateral_speed: float = 0.05
     # at coupling, the pilot's lean (x_H) ramps in over ramp_s and its lateral velocity is
     # blended in from the robot's rest over blend_s (0: coupled as at a lockstep start)
