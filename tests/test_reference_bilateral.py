@@ -116,7 +116,7 @@ def test_core_haptic_is_zero_for_a_synchronised_robot_and_flags_stale(velocity, 
     assert out.haptic.flags == 0
     robot = RobotState(tick=0, com_vel=np.array([0.0, v_sync + 0.1, 0.0]))
     assert core.step(human, robot, 1, 0.001).haptic.force[1] > 1.0  # pulled toward the robot
-    out = core.step(None, robot, 100, 0.1)  # 100 ms without the pilot
+    out = core.step(None, robot, 200, 0.2)  # 200 ms without the pilot
     assert out.haptic.flags & HapticFlags.STALE and np.all(out.haptic.force == 0.0)
 
 

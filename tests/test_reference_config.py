@@ -24,7 +24,7 @@ def test_defaults_and_overrides_load():
         ReferenceConfig, overrides=["foothold.lateral_gain=0.5", 'scaling.velocity="dcm"'], env={}
     )
     assert cfg.foothold.lateral_gain == 0.5 and cfg.scaling.velocity == "dcm"
-    assert cfg.standstill.stale_timeout_s == 0.05
+    assert cfg.standstill.stale_timeout_s == 0.1
     assert cfg.foothold.max_step is None  # -> robot_model.max_step (0.5 m)
     cfg = load(ReferenceConfig, overrides=["phase.swing_on_z=0.01"], env={})
     assert ReferenceCore(cfg).swing_on_z == 0.01

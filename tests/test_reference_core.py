@@ -265,8 +265,8 @@ def test_stale_pilot_brings_the_robot_to_rest_and_resumes_without_a_jump():
         events += [e[0] for e in o.events]
         refs.append(o.reference)
     assert events.count("pilot_stale") == 1
-    assert refs[0].flags & ReferenceFlags.PILOT_STALE == 0  # not yet stale: under 50 ms
-    assert refs[60].flags & ReferenceFlags.PILOT_STALE
+    assert refs[0].flags & ReferenceFlags.PILOT_STALE == 0  # not yet stale: under 100 ms
+    assert refs[110].flags & ReferenceFlags.PILOT_STALE
     end = refs[-1]
     assert end.phase == Phase.DSP and end.flags & ReferenceFlags.STANDSTILL
     assert abs(end.com_vel[0]) < 1e-6 and abs(end.com_vel[1]) < 1e-6
@@ -332,3 +332,19 @@ def test_a_lingering_dsp_brings_the_hwr_to_rest_on_its_feet():
     feet = sorted((0.0, hwr.step_length))
     assert feet[0] - 1e-3 <= hwr.x <= feet[1] + 1e-3  # at rest over its feet
     assert np.max(np.abs(np.diff(xs))) < 1e-3  # no jump into the hold
+
+
+def test_a_pilot_that_goes_quiet_while_standing_gives_no_steps():
+    """Standing (DSP, at rest) when the pilot's data stops: the standstill takes no steps."""
+    from tests.test_reference_engagement import PausingPilot
+
+    pilot = PausingPilot()
+    pilot.pauses = ((0.0, 100.0),)
+    core = walking_core()
+    run(core, pilot, 1000)
+    events = []
+    for k in range(1000, 3000):
+        events += [e[0] for e in core.step(None, None, k, k * 0.001).events]
+    assert "pilot_stale" in events
+    assert "step_start" not in events and "touchdown" not in events
+    assert core.autonomous and core._at_rest()

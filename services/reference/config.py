@@ -82,10 +82,16 @@ class FootholdConfig:
 
 @dataclass
 class StandstillConfig:
-    stale_timeout_s: float = 0.05  # pilot data older than this: bring the robot to rest
+    # pilot data older than this: bring the robot to rest. 0.1 s: on a loaded 2-core host
+    # the realtime HumanState stream has 50 ms gaps (the gateway's haptic force still goes
+    # to zero after timing.stale_s = 50 ms: that is the pilot's safety, this the robot's)
+    stale_timeout_s: float = 0.1
     resume_blend_s: float = 0.2  # frontal blend back to the pilot after a stale period
     resume_ramp_s: float = 1.0  # the pilot's lean (x_H) ramps in over this after a standstill
     rest_tolerance: float = 1e-6  # |xd| below which the HWR is at rest in DSP
+    # a standstill that begins in DSP with the HWR and the robot slower than this [m/s]
+    # (pilot scale sagittal, robot lateral) settles where it stands: no footfalls
+    settle_in_place_speed: float = 0.05
     # a pilot lateral CoM step larger than this in one sample is a glitch: blended out
     pilot_jump_m: float = 0.01
 

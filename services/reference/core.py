@@ -398,6 +398,11 @@ class ReferenceCore:
                 self.omega_h, False, 0.0, 0.0, 0.0, 0.0, hwr.phase, width_h, (0.0, 1.0)
             )
         self.width_h = width_h
+        if self._can_settle_in_place(robot):
+            # the pilot stood (or paused) and went quiet: nothing to bring to rest, so no
+            # footfalls (stepping without pilot data only to stop a moving robot)
+            hwr.xd = hwr.xd_plus = 0.0
+            self.frontal.settle_now()
         # Whole ticks, so the autonomous phases last exactly what the plans assume and
         # the deadbeat (sagittal) and the two-step plan (frontal) land exactly at rest.
         dt = self.dt
@@ -405,6 +410,12 @@ class ReferenceCore:
         self.t_dsp_est = max(round(self.t_dsp_est / dt), 1) * dt
         if hwr.phase == Phase.SSP:
             hwr.t_ssp, hwr.t_dsp = self.t_ssp_est, self.t_dsp_est
+
+    def _can_settle_in_place(self, robot: RobotState | None) -> bool:
+        v = self.cfg.standstill.settle_in_place_speed
+        if self.hwr.phase != Phase.DSP or abs(self.hwr.xd) > v:
+            return False
+        return robot is None or abs(float(robot.com_vel[1])) <= v
 
     def _leave_autonomous(self) -> None:
         self.autonomous = False

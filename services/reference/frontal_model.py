@@ -75,6 +75,13 @@ class FrontalModel:
         self.settled = False
         self.settle_from: tuple[float, float] | None = None
 
+    def settle_now(self) -> None:
+        """Already in DSP and (near) still: settle on the midpoint of the feet, no steps."""
+        self.stage = 3
+        self.settled = True
+        self.settle_from = (self.foot_y + self.y, self.yd)
+        self.t = 0.0
+
     def tick(self, phase: int, transition: int, dt: float) -> None:
         self.t += dt
         if self.settle_from is not None:

@@ -9,7 +9,7 @@ simulated time and brings the robot to rest, and a HumanState of the current tic
 it back in step. A missing RobotState is waited for (the robot side owns time).
 
 realtime: paced at 1/dt; each tick takes the newest HumanState and RobotState (or none),
-the core holds the last ones and declares the pilot stale after 50 ms without data. The
+the core holds the last ones and declares the pilot stale after 100 ms without data. The
 inputs are aged on this process's monotonic clock; the outputs are stamped on the robot's
 time: the newest RobotState's tick plus the ticks elapsed since it arrived (tick -1
 before the first RobotState). See docs/architecture.md, "Time".

@@ -5,7 +5,9 @@ the lockstep timeout is a fault (reported by the input); the sim then republishe
 and keeps waiting, so a restarted controller can pick the run up again.
 
 realtime: paced at 1/dt by the wall clock. Each tick publishes RobotState(k), sleeps to the
-period, takes the newest command and steps. The last command is held for
+period, takes the newest command and steps. Until the first MotorCommand the robot is held
+at its start (no physics step, RobotState(0) republished each period), whatever order the
+processes come up in. The last command is held for
 ``sim.stale_command_s`` (20 ms); older than that the motors go to joint damping. A command
 that answers a state older than the last one published is counted ``late``.
 
@@ -146,6 +148,11 @@ class SimNode(Node):
                 if newest.state_tick < tick:
                     self.count("late")
             cmd = self._last_cmd
+            if cmd is None and self.steps == 0:
+                # No controller yet: the robot is held where it starts (a gantry), time does
+                # not run; started before its controller, damped, it would sink and fall.
+                self.count("held_ticks")
+                continue
             if cmd is not None and self.cmd_in.age() > stale_s:
                 cmd = None
             if cmd is None:
