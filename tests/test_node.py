@@ -403,9 +403,14 @@ def test_one_thread_zenoh_runtime(tmp_path) -> None:
         "import pathlib\n"
         "from common.config import ZenohConfig\n"
         "from common.node import open_session\n"
+        "import time\n"
         "with open_session(ZenohConfig(connect=[], listen=['tcp/127.0.0.1:0'])):\n"
-        "    tasks = pathlib.Path('/proc/self/task').glob('*/comm')\n"
-        "    names = [p.read_text().strip() for p in tasks]\n"
+        "    for _ in range(200):  # the runtime's threads may start after open returns\n"
+        "        tasks = pathlib.Path('/proc/self/task').glob('*/comm')\n"
+        "        names = [p.read_text().strip() for p in tasks]\n"
+        "        if any(n.startswith('app-') for n in names):\n"
+        "            break\n"
+        "        time.sleep(0.01)\n"
         "    print(' '.join(names))\n"
     )
     env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"} | {"PYTHONPATH": str(ROOT)}
