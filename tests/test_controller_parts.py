@@ -309,3 +309,18 @@ def test_step_without_status_gives_the_same_command():
         assert status_a is not None and status_b is None
         assert np.array_equal(cmd_a.torque, cmd_b.torque)
         sim.step(cmd_a)
+
+
+def test_a_late_reference_carries_the_swing_on_at_its_rate():
+    """A Reference older than the lockstep delay (a stalled human side): s goes on from
+    its stamp at 1 / T_SSP, so the foot lands on time; an on-time one is taken as it is."""
+    sm = WalkingStateMachine()
+    feet = np.zeros((2, 3))
+    ref = Reference(tick=100, t=0.1, phase=Phase.SSP, stance=LEFT, s=0.2, step_index=1,
+                    t_ssp=0.25)  # fmt: skip
+    sm.update(0.101, ref, (300.0, 0.0), feet)  # on time (lockstep: Reference(k-1))
+    assert sm.step is not None and sm.step.s == pytest.approx(0.2)
+    sm.update(0.2, ref, (300.0, 0.0), feet)  # the same Reference, 100 ms later
+    assert sm.step.s == pytest.approx(0.2 + (0.1 - 0.0015) / 0.25)
+    sm.update(0.5, ref, (300.0, 0.0), feet)  # long past its end: the swing is over
+    assert sm.step.s == 1.0

@@ -10,6 +10,8 @@ Rules (docs/controller.md):
   controller has not stepped yet; the other leg lifts off;
 - the step ends at measured touchdown of the swing foot (normal force over a threshold)
   once s passed ``early_touchdown_s`` (an early touchdown ends the step before the pilot's);
+- a Reference older than ``ref_delay_s`` (the human side stalled or late, realtime) has its
+  phase progress carried on at 1 / T_SSP from its stamp, so the swing still ends on time;
 - when the Reference says the step is over (DSP, or SSP on the other side) and the foot has
   not touched down, the foot keeps descending (late touchdown) until contact is measured or
   ``late_timeout`` passes, then the step ends anyway;
@@ -47,6 +49,8 @@ class WalkingStateMachine:
     touchdown_force: float = 15.0
     early_touchdown_s: float = 0.5
     late_timeout: float = 0.15
+    # a Reference up to this old is on time (lockstep: Reference(k-1) for RobotState(k))
+    ref_delay_s: float = 0.0015
     state: str = "stand"
     leg_mode: list[int] = field(default_factory=lambda: [STANCE, STANCE])
     leg_changed: list[float] = field(default_factory=lambda: [-1e9, -1e9])
@@ -119,8 +123,12 @@ class WalkingStateMachine:
             and int(ref.step_index) == st.step_index
         )
         if ref_in_step:
-            st.s = float(ref.s)
             st.s_rate = 1.0 / max(ref.t_ssp, 0.05)
+            # The Reference is stamped on the robot's time: one older than the lockstep
+            # delay (a stalled or delayed human side, in realtime) has its phase carried
+            # on at its rate, so the swing lands on time instead of hanging in the air.
+            late = t - float(ref.t) - self.ref_delay_s
+            st.s = min(1.0, float(ref.s) + late * st.s_rate) if late > 0.0 else float(ref.s)
             st.late_since = None
         else:
             # the Reference ended the step (pilot touchdown): finish it (late touchdown)
