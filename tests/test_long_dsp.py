@@ -33,9 +33,11 @@ def test_long_dsp_walks_then_stands_without_falling():
     assert _standing_still(res) < 0.05
 
 
-# Pilot seeds of long-dsp the default controller does not survive yet (docs/controller.md,
-# "Balance law"): the held DSP asks the robot for a CoP outside its support polygon.
-LONG_DSP_FALLS = {1, 2, 3, 4, 5, 6}
+# Pilot seeds of long-dsp the robot does not survive yet (docs/reference.md, "Long DSP"):
+# the held DSP's CoP is now kept inside the feet's support polygon and the footholds keep
+# the DCM near the landed foot (seeds 3, 4, 5 pass since), but in these the robot's DCM
+# is already outside the polygon when the pilot lingers: no CoP of the feet can stop it.
+LONG_DSP_FALLS = {1, 2, 6}
 
 
 @pytest.mark.parametrize(
@@ -44,7 +46,7 @@ LONG_DSP_FALLS = {1, 2, 3, 4, 5, 6}
         pytest.param(
             s,
             marks=pytest.mark.xfail(
-                reason="falls in a held DSP (docs/controller.md, Balance law)", strict=False
+                reason="falls in a held DSP (docs/reference.md, Long DSP)", strict=False
             ),
         )
         if s in LONG_DSP_FALLS

@@ -332,3 +332,48 @@ def test_a_lingering_dsp_brings_the_hwr_to_rest_on_its_feet():
     feet = sorted((0.0, hwr.step_length))
     assert feet[0] - 1e-3 <= hwr.x <= feet[1] + 1e-3  # at rest over its feet
     assert np.max(np.abs(np.diff(xs))) < 1e-3  # no jump into the hold
+
+
+def test_a_held_dsp_keeps_its_cop_in_the_support_polygon_of_the_robot_feet():
+    # as above, with a robot that tracks the reference exactly on two straight line feet:
+    # the landed foot 5 cm ahead of the DCM at touchdown, the other 0.2 m behind it, 0.2 m
+    # apart laterally
+    from services.reference.support import SupportPolygon, foot_points, inside
+
+    pilot = ScriptedPilot(x_h=lip.p1_xh_for_speed(0.2, lip.lip_omega(G, 1.05), 0.2, 0.12))
+    cfg = ReferenceConfig()
+    cfg.scaling.origin_from_robot = False  # the robot appears mid-walk: no origin jump
+    core = walking_core(cfg)
+    outs = run(core, pilot, 2000)
+    k0 = next(k for k in range(2000, 3000) if pilot.phase_at(k * 0.001)[0] == Phase.DSP)
+    outs += run(core, pilot, k0 - 2000, start=2000)
+    ref = outs[-1].reference
+    w = core.omega_r
+    xi = ref.com_pos[0] + ref.com_vel[0] / w
+    land = core.hwr.stance
+    side = 1.0 if land == LEFT else -1.0
+    feet = np.zeros((2, 3))
+    feet[land] = (xi + 0.05, ref.com_pos[1] + 0.1 * side, 0.0)
+    feet[1 - land] = (xi - 0.15, ref.com_pos[1] - 0.1 * side, 0.0)
+    quat = np.array([[1.0, 0.0, 0.0, 0.0]] * 2)
+    poly = SupportPolygon([foot_points(tuple(f[:2]), 0.0, 0.075) for f in feet], 0.02 - 1e-9)
+    held = in_margin = 0
+    for k in range(k0, k0 + 3000):  # 3 s standing in that DSP
+        robot = RobotState(
+            tick=k, com_pos=ref.com_pos.copy(), com_vel=ref.com_vel.copy(), foot_pos=feet,
+            foot_quat=quat,
+        )  # fmt: skip
+        h = pilot.state(k0).replace(tick=k, t=k * 0.001)
+        ref = core.step(h, robot, k, k * 0.001).reference
+        if core.hwr.holding and core.hold_cop is not None:
+            held += 1
+            # the Reference's LIP CoP is the hold's, inside the feet (the shrunk polygon
+            # once the DCM is inside it; the DCM has coasted toward its edge by the hold)
+            assert tuple(ref.cop) == pytest.approx(core.hold_cop, abs=1e-9)
+            assert inside(poly.raw, tuple(ref.cop), eps=1e-9)
+            in_margin += inside(poly.shrunk, tuple(ref.cop), eps=1e-9)
+    assert held > 2500 and in_margin > held - 200 and core.hwr.phase == Phase.DSP
+    # near rest over the feet, both planes (a DCM that reaches the shrunk edge on the far
+    # side from the rest point stops there, k = 0, and creeps on: docs/reference.md)
+    assert np.hypot(*ref.com_vel[:2]) < 0.01
+    assert inside(poly.shrunk, tuple(ref.com_pos[:2]), eps=1e-6)

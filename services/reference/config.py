@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -76,6 +77,11 @@ class FootholdConfig:
     lateral_gain: float = 1.0
     # step width: the pilot's, scaled (the paper) or the robot's nominal (robot_model.foot_width)
     width_source: Literal["scaled_pilot", "robot"] = "scaled_pilot"
+    # the robot's DCM at the start of its next step, ahead of the new stance foot, at
+    # most this much [m] (inf: as the scaled HWR wants): a DCM far ahead of the landed
+    # foot leaves the double support's polygon, and a DSP the pilot then lingers in cannot
+    # be stopped by any CoP of the feet (docs/reference.md, "Long DSP")
+    max_next_dcm: float = 0.03
     min_width: float = 0.06  # lateral step saturation (no crossing of the feet)
     max_width: float = 0.40
 
@@ -107,6 +113,34 @@ class DspHoldConfig:
     cop_toe_x: float = 0.15
     # robot: the lateral CoP is kept this far inside the feet (room for the controller)
     cop_inset_y: float = 0.02
+    # how the held CoP is bounded once the robot's state is known: "polygon" (both planes
+    # together, in the robot frame, inside the support polygon of the robot's two line
+    # feet shrunk by polygon_margin; services/reference/support.py) or "box" (per axis:
+    # sagittal in the HWR with cop_heel_x / cop_toe_x, frontal with cop_inset_y; before)
+    cop_bound: Literal["polygon", "box"] = "polygon"
+    polygon_margin: float = 0.02
+    foot_half_length: float = 0.075  # toe and heel from the foot centre (Tello: 0.10, -0.05)
+    # where the polygon hold starts sagittally: the robot as measured (as the frontal hold
+    # always did) or the scaled HWR (the reference continuous; tried, worse)
+    polygon_start_x: Literal["robot", "reference"] = "robot"
+    # a robot DCM already outside the polygon (no CoP of the feet can stop it) is held
+    # where it is ("hold", p = xi) or kept laterally ("lateral": p_y by the per-plane law,
+    # p_x on the polygon's edge at p_y, so the DCM diverges sagittally only). Tried, worse
+    polygon_outside: Literal["hold", "lateral"] = "hold"
+    # hold a piloted DSP early, once the robot's DCM reaches the support polygon shrunk by
+    # early_margin (and the DSP is early_min_s old): later there is no CoP left to stop it
+    # (tried, not better: docs/reference.md)
+    # the rest point: "orbit" (the next SSP's start on the target orbits, moved into the
+    # polygon) or "stop" (the robot's DCM at the hold's start, moved into the polygon: the
+    # least the feet are asked; tried, worse: no weight shift before the next SSP)
+    polygon_rest: Literal["orbit", "stop"] = "orbit"
+    early: bool = False
+    # a held DSP whose robot DCM is this far outside the polygon (raw) cannot be stopped by
+    # any CoP of the feet: the robot steps on its own (the autonomous standstill's capture
+    # steps), then follows the pilot again once at rest. inf = never (tried, worse)
+    capture_outside: float = math.inf
+    early_margin: float = 0.0
+    early_min_s: float = 0.03
 
 
 @dataclass

@@ -36,6 +36,7 @@ from .phase import D2S, NONE, S2D, HumanPhaseDetector
 from .scaling import Scaling
 from .standby import Standby
 from .step_timing import StepTimeFit
+from .support import SupportPolygon, foot_points, foot_yaw, inside
 
 
 class ReferenceCore:
@@ -143,9 +144,13 @@ class ReferenceCore:
         self.dsp_valid = False
         self.y_hold: tuple[float, float] | None = None  # held lateral CoM (robot world, y, yd)
         self._y_hold_target: tuple[float, tuple[float, float]] = (0.0, (0.0, 0.0))
+        self.x_hold: tuple[float, float] | None = None  # held sagittal CoM (robot world, x, xd)
+        self.support: SupportPolygon | None = None  # the held DSP's polygon (robot world)
+        self.hold_cop: tuple[float, float] | None = None  # its CoP this tick (robot world)
         self.foothold = (0.0, 0.0)  # next touchdown (world x, y)
         self.foothold_set = False
         self.last_tick = -1
+        self.capture = False  # the robot steps on its own until at rest (capture_outside)
 
     def request_standstill(self, on: bool) -> None:
         self.standstill_requested = on
@@ -194,8 +199,19 @@ class ReferenceCore:
         if not stale_now and self.stale:
             events.append(("pilot_resumed", {"standstill": self.autonomous}))
         self.stale = stale_now and h is not None
+        if (
+            math.isfinite(self.cfg.dsp_hold.capture_outside)
+            and self.hwr.holding
+            and not self.autonomous
+            and robot_ok
+            and self.cfg.dsp_hold.cop_bound == "polygon"
+            and self._dcm_outside() > self.cfg.dsp_hold.capture_outside
+        ):
+            self.capture = True
+            events.append(("info", {"capture_step": True}))
         want_autonomous = (
-            self.stale
+            self.capture
+            or self.stale
             or self.standstill_requested
             or h is None
             or self.engagement.state == DISENGAGING
@@ -250,6 +266,19 @@ class ReferenceCore:
         hwr.hold_after = (
             self.t_dsp_est + hold.margin_s if hold.enabled and not self.autonomous else math.inf
         )
+        if (
+            hold.early
+            and hold.enabled
+            and hold.cop_bound == "polygon"
+            and not self.autonomous
+            and robot_ok
+            and hwr.phase == Phase.DSP
+            and transition == NONE
+            and not hwr.holding
+            and hwr.t + self.dt >= hold.early_min_s
+            and self._dcm_leaving_support()
+        ):
+            hwr.hold_after = hwr.t  # held from this tick on
 
         # -- Algorithm 1 ---------------------------------------------------------------------
         x_h = 0.0 if self.autonomous or h is None else self._h_com[0]
@@ -282,6 +311,8 @@ class ReferenceCore:
         at_rest = self.autonomous and hwr.phase == Phase.DSP and self._at_rest()
         stamp = tick * self.dt  # the robot's time, whatever clock ages the inputs
         out = self._outputs(tick, stamp, y_h, yd_h, f_h_y, width_h, robot_ok, transition, at_rest)
+        if at_rest and self.capture:
+            self.capture = False
         if out.events:
             events += out.events
         out.events = events
@@ -458,7 +489,7 @@ class ReferenceCore:
                 fm.plan(hwr.stance, self.t_ssp_est - hwr.t, self.t_ssp_est, self.t_dsp_est)
             y_eq, yd_eq, f_eq = self._frontal_model_output()
             self.prev_y = None  # the resume blend takes over from here
-            self.y_hold = None
+            self.y_hold = self.x_hold = self.support = None
             return y_eq, yd_eq, f_eq, self.width_h
         if h is None:
             return 0.0, 0.0, 0.0, self.cfg.human.foot_width
@@ -476,7 +507,7 @@ class ReferenceCore:
         if self.y_hold is not None and prev is not None:
             # the held DSP is over: back to the pilot, the offset blended out as after a
             # standstill
-            self.y_hold = None
+            self.y_hold = self.x_hold = self.support = None
             self.blend_dy = prev[0] - y_h
             self.blend_dyd = prev[1] - yd_h
             self.blend_left = self.blend_s = ss.resume_blend_s
@@ -524,6 +555,8 @@ class ReferenceCore:
         """
         sc, law = self.scaling, self.law
         oy = self.origin[1] if self.origin is not None else self.cfg.scaling.origin_y
+        if self.cfg.dsp_hold.cop_bound == "polygon":
+            return self._polygon_hold()
         if self.y_hold is None:  # from the robot as measured: the reference is then one
             # it can follow (its own capture), not one that has left its feet already
             self.y_hold = (self._r_com[1], self._r_vel[1])
@@ -539,6 +572,94 @@ class ReferenceCore:
         y, yd, ydd = lip.dsp_hold_flow(*self.y_hold, rest, cop, self.omega_r, self.dt)
         self.y_hold = (y, yd)
         out = ((y - oy) / sc.length, yd / sc.velocity)
+        self.prev_y = out
+        return out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale
+
+    def _support_now(self, margin: float) -> SupportPolygon:
+        dh, feet, quat = self.cfg.dsp_hold, self._r_feet, self.robot.foot_quat
+        pts = [
+            foot_points((feet[i][0], feet[i][1]), foot_yaw(quat[i]), dh.foot_half_length)
+            for i in (0, 1)
+        ]
+        return SupportPolygon(pts, margin)
+
+    def _dcm_outside(self) -> float:
+        """How far the robot's DCM lies outside its feet's polygon (max over edges, m)."""
+        poly = self._support_now(0.0)
+        if not poly.ok:
+            return 0.0
+        w, c, v = self.omega_r, self._r_com, self._r_vel
+        xi = (c[0] + v[0] / w, c[1] + v[1] / w)
+        return max(nx * xi[0] + ny * xi[1] - cc for nx, ny, cc in poly.raw)
+
+    def _dcm_leaving_support(self) -> bool:
+        """The robot's DCM is outside its feet's polygon shrunk by ``early_margin``."""
+        poly = self._support_now(self.cfg.dsp_hold.early_margin)
+        w, c, v = self.omega_r, self._r_com, self._r_vel
+        return poly.ok and not inside(poly.shrunk, (c[0] + v[0] / w, c[1] + v[1] / w))
+
+    def _polygon_hold(self) -> tuple[float, float, float]:
+        """A held DSP, both planes together in the robot frame: the robot's CoM (x, y) is
+        brought to rest by the LIP of Eq. 1 (omega_R) with one CoP p inside the support
+        polygon of its two measured line feet (support.SupportPolygon, shrunk by
+        ``polygon_margin``), on the ray from its DCM away from the rest point (the DCM
+        moves straight to it). The rest point is the per-plane one of the box hold (the
+        P1 orbit's SSP-start DCM over the landed foot, sagittal; `_p2_start_dcm`,
+        frontal), moved into the polygon. The sagittal result is written back into the
+        HWR (pilot scale), so the reset at lift-off (Eq. 2b) starts from it; the frontal
+        one is returned in the pilot's frame, like the scaled pilot."""
+        dh, hwr, sc, law = self.cfg.dsp_hold, self.hwr, self.scaling, self.law
+        ox, oy = self.origin if self.origin is not None else self.default_origin
+        feet = self._r_feet
+        land = hwr.stance
+        if self.y_hold is None:
+            self.support = self._support_now(dh.polygon_margin)
+            self.y_hold = (self._r_com[1], self._r_vel[1])
+            if dh.polygon_start_x == "robot":
+                self.x_hold = (self._r_com[0], self._r_vel[0])
+            else:
+                self.x_hold = (ox + sc.pos(hwr.world_x), sc.vel(hwr.xd))
+            left, right = feet[0][1], feet[1][1]
+            inset = dh.cop_inset_y
+            lo, hi = min(left, right) + inset, max(left, right) - inset
+            if lo > hi:
+                lo = hi = 0.5 * (left + right)
+            self._y_hold_target = (min(max(self._p2_start_dcm(), lo), hi), (lo, hi))
+            w = self.omega_r
+            self._stop_rest = (
+                self.x_hold[0] + self.x_hold[1] / w,
+                self.y_hold[0] + self.y_hold[1] / w,
+            )
+        poly = self.support
+        w = self.omega_r
+        (x, xd), (y, yd) = self.x_hold, self.y_hold
+        # sagittal rest: the HWR's (its x* follows the pilot's lean), over the robot's feet
+        start_dcm = sc.pos(lip.dcm(-hwr.x_star, hwr.xd_star, self.omega_h))
+        xs = (feet[0][0], feet[1][0])
+        rest_x = min(max(feet[land][0] + start_dcm, min(xs)), max(xs))
+        rest = (rest_x, self._y_hold_target[0])
+        if dh.polygon_rest == "stop":
+            rest = self._stop_rest
+        xi = (x + xd / w, y + yd / w)
+        if poly.ok:
+            rest = poly.rest(rest)
+            if dh.polygon_outside == "lateral" and not inside(poly.raw, xi):
+                p = poly.lateral_first_cop(xi, rest, raw=True)
+            else:
+                p = poly.held_cop(xi, rest)
+        else:  # feet in one line (no area): the box hold's CoP, per axis
+            lo, hi = self._y_hold_target[1]
+            p = (2.0 * xi[0] - rest[0], min(max(2.0 * xi[1] - rest[1], lo), hi))
+        self.hold_cop = p
+        x1, xd1 = lip.ssp_flow(x - p[0], xd, w, self.dt)
+        y1, yd1 = lip.ssp_flow(y - p[1], yd, w, self.dt)
+        xdd, ydd = w * w * x1, w * w * y1
+        self.x_hold, self.y_hold = (p[0] + x1, xd1), (p[1] + y1, yd1)
+        # back into the HWR (pilot scale): com_x = ox + s (stance_world + x_H)
+        hwr.x = (self.x_hold[0] - ox) / sc.length - hwr.stance_world
+        hwr.xd = xd1 / sc.velocity
+        hwr._xdd_hold = self.cfg.robot_model.mass * xdd / (law.force_scale * self.cfg.human.mass)
+        out = ((self.y_hold[0] - oy) / sc.length, yd1 / sc.velocity)
         self.prev_y = out
         return out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale
 
@@ -670,7 +791,7 @@ class ReferenceCore:
             width_r = self.cfg.robot_model.foot_width
         else:
             width_r = sc.length * width_h
-        scaled_next = sc.length * hwr.next_step_dcm()
+        scaled_next = min(sc.length * hwr.next_step_dcm(), fc.max_next_dcm)
         if robot_ok:
             com, vel = self._r_com, self._r_vel
             foot_x, foot_y = self._r_feet[stance][:2]
@@ -712,7 +833,7 @@ class ReferenceCore:
 
 def _check_dsp_hold(dh: DspHoldConfig) -> None:
     """Refuse a `dsp_hold` table whose held CoP range would not be a range."""
-    for key in ("margin_s", "cop_heel_x", "cop_toe_x", "cop_inset_y"):
+    for key in ("margin_s", "cop_heel_x", "cop_toe_x", "cop_inset_y", "polygon_margin"):
         value = getattr(dh, key)
         if value < 0.0:
             raise ValueError(f"dsp_hold.{key} = {value!r}: allowed values: >= 0")
