@@ -104,3 +104,14 @@ def test_lateral_first_cop():
     assert p.lateral_first_cop((0.2, 0.05), (0.1, 0.0), raw=True) == pytest.approx((0.255, 0.08))
     # shrunk section at y = 0.0: [0.025 + m sqrt 2, FRONT_0]
     assert p.lateral_first_cop((0.1, 0.0), (0.0, 0.0)) == pytest.approx((FRONT_0, 0.0))
+
+
+def test_held_cop_band_lets_a_dcm_on_the_shrunk_edge_move_on():
+    # xi on the shrunk front edge, the rest point behind it: no room in the shrunk polygon
+    # (k = 0, the DCM would stop there); with band 0.5 the CoP goes half way to the raw edge
+    xi, rest = (FRONT_0, 0.0), (0.1, 0.0)
+    assert _poly().held_cop(xi, rest) == pytest.approx(xi)
+    banded = SupportPolygon(
+        [foot_points((0.2, 0.1), 0.0, 0.075), foot_points((0.0, -0.1), 0.0, 0.075)], M, 0.5
+    )
+    assert banded.held_cop(xi, rest) == pytest.approx((0.175 - M * math.sqrt(2.0) / 2, 0.0))

@@ -119,6 +119,10 @@ class DspHoldConfig:
     # sagittal in the HWR with cop_heel_x / cop_toe_x, frontal with cop_inset_y; before)
     cop_bound: Literal["polygon", "box"] = "polygon"
     polygon_margin: float = 0.02
+    # a DCM inside the shrunk polygon may use this share of the way from it to the raw
+    # edge when the shrunk one leaves no room (0: it stops at the shrunk edge; tried 0.5:
+    # long-dsp 6 of 10 seeds against 7, docs/reference.md)
+    polygon_band: float = 0.0
     foot_half_length: float = 0.075  # toe and heel from the foot centre (Tello: 0.10, -0.05)
     # where the polygon hold starts sagittally: the robot as measured (as the frontal hold
     # always did) or the scaled HWR (the reference continuous; tried, worse)

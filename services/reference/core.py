@@ -614,6 +614,7 @@ class ReferenceCore:
         land = hwr.stance
         if self.y_hold is None:
             self.support = self._support_now(dh.polygon_margin)
+            self.support.band = dh.polygon_band
             self.y_hold = (self._r_com[1], self._r_vel[1])
             if dh.polygon_start_x == "robot":
                 self.x_hold = (self._r_com[0], self._r_vel[0])

@@ -133,9 +133,11 @@ def offset_vertices(hp: HalfPlanes) -> list[Point]:
 
 
 class SupportPolygon:
-    """The double support of two line feet: the raw hull and the hull shrunk by ``margin``."""
+    """The double support of two line feet: the raw hull and the hull shrunk by ``margin``
+    (``band``: see held_cop)."""
 
-    def __init__(self, feet: list[tuple[Point, Point]], margin: float) -> None:
+    def __init__(self, feet: list[tuple[Point, Point]], margin: float, band: float = 0.0) -> None:
+        self.band = band
         self.vertices = hull([p for foot in feet for p in foot])
         self.ok = len(self.vertices) >= 3
         self.raw = half_planes(self.vertices)
@@ -163,11 +165,15 @@ class SupportPolygon:
 
     def held_cop(self, xi: Point, rest: Point) -> Point:
         """The held DSP's CoP: p = xi + k (xi - rest), the largest k <= 1 inside the shrunk
-        polygon (the raw one if xi is already outside the shrunk); a DCM outside the raw
-        polygon is held where it is (p = xi: no CoP of the feet can bring it back)."""
+        polygon (the raw one if xi is already outside the shrunk; with ``band`` > 0 at
+        least that share of the raw polygon's k, so a DCM on the shrunk edge does not stop
+        there); a DCM outside the raw polygon is held where it is (p = xi: no CoP of the
+        feet can bring it back)."""
         d = (xi[0] - rest[0], xi[1] - rest[1])
         if inside(self.shrunk, xi):
             k = ray_exit(self.shrunk, xi, d)
+            if self.band > 0.0:  # into the margin, part of the way to the raw edge
+                k = max(k, self.band * ray_exit(self.raw, xi, d))
         elif inside(self.raw, xi):
             k = ray_exit(self.raw, xi, d)
         else:
