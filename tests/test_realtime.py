@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from common.config import ServiceConfig, ZenohConfig
-from common.node import Node, control
+from common.node import Node, alive_services, control
 from common.recording import load_by_kind
 from deploy.compose import load_compose
 from deploy.launcher import Stack, free_port, wait_tcp
@@ -115,6 +115,10 @@ def run_in_order(
                 stack.start(dataclasses.replace(spec, argv=argv))
             time.sleep(gap_s if group is first else 0.0)
         node = Node("operator", ServiceConfig(zenoh=ZenohConfig(connect=[router])))
+        end = time.monotonic() + 60.0  # every service up (the pilot's scenario then runs)
+        while not set(first + then) <= alive_services(node.session, node.keys, 0.5):
+            assert time.monotonic() < end, "not every service came up"
+            assert not stack.dead(), {n: stack.log_tail(n) for n in stack.dead()}
         time.sleep(engage_after_s)
         reply = {}
         for _ in range(10):  # the operator retries until the reference answers
@@ -194,7 +198,7 @@ def test_realtime_engaged_mid_stride(tmp_path) -> None:
     """Engaged while the pilot steps: coupled only once it stands, then it walks."""
     m, events = run_in_order(
         tmp_path / "mid-stride", ROBOT_SIDE, HUMAN_SIDE, gap_s=1.0, scenario="pause",
-        engage_after_s=1.5, run_s=16.0,
+        engage_after_s=1.6, run_s=16.0,
     )  # fmt: skip
     _walks_only_after_engagement(m, events)
     coupled = next(
