@@ -55,7 +55,9 @@ LONG_DSP_FALLS = {1, 2, 6}
     ],
 )
 def test_long_dsp_pilot_seeds(seed):
-    res = run_scenario("long-dsp", seed=seed, stand_after_s=2.0)
+    # the long-DSP options (off by default: they broke realtime walking, docs/results.md)
+    opts = {"reference": ["dsp_hold.cop_bound=polygon", "foothold.max_next_dcm=0.03"]}
+    res = run_scenario("long-dsp", seed=seed, stand_after_s=2.0, overrides=opts)
     assert not res.fell, f"seed {seed} fell at {res.fall_t:.2f} s: {res.fall_reason}"
     assert res.final_x > 2.7
 

@@ -359,6 +359,7 @@ def test_a_held_dsp_keeps_its_cop_in_the_support_polygon_of_the_robot_feet():
     pilot = ScriptedPilot(x_h=lip.p1_xh_for_speed(0.2, lip.lip_omega(G, 1.05), 0.2, 0.12))
     cfg = ReferenceConfig()
     cfg.scaling.origin_from_robot = False  # the robot appears mid-walk: no origin jump
+    cfg.dsp_hold.cop_bound = "polygon"  # the long-DSP option (off by default)
     core = walking_core(cfg)
     outs = run(core, pilot, 2000)
     k0 = next(k for k in range(2000, 3000) if pilot.phase_at(k * 0.001)[0] == Phase.DSP)

@@ -433,11 +433,15 @@ class ReferenceCore:
             # the pilot stood (or paused) and went quiet: nothing to bring to rest, so no
             # footfalls (stepping without pilot data only to stop a moving robot)
             hwr.xd = hwr.xd_plus = 0.0
+            hwr.holding = False  # at rest: Eq. 3b keeps it there (a held DSP would move it)
             self.frontal.settle_now()
         # Whole ticks, so the autonomous phases last exactly what the plans assume and
         # the deadbeat (sagittal) and the two-step plan (frontal) land exactly at rest.
         dt = self.dt
-        self.t_ssp_est = max(round(self.t_ssp_est / dt), round(hwr.t / dt) + 1) * dt
+        ssp_ticks = round(self.t_ssp_est / dt)
+        if hwr.phase == Phase.SSP:  # mid-step: this SSP lasts at least as long as it has
+            ssp_ticks = max(ssp_ticks, round(hwr.t / dt) + 1)
+        self.t_ssp_est = ssp_ticks * dt
         self.t_dsp_est = max(round(self.t_dsp_est / dt), 1) * dt
         if hwr.phase == Phase.SSP:
             hwr.t_ssp, hwr.t_dsp = self.t_ssp_est, self.t_dsp_est
@@ -805,7 +809,9 @@ class ReferenceCore:
             width_r = self.cfg.robot_model.foot_width
         else:
             width_r = sc.length * width_h
-        scaled_next = min(sc.length * hwr.next_step_dcm(), fc.max_next_dcm)
+        scaled_next = sc.length * hwr.next_step_dcm()
+        if fc.max_next_dcm is not None:
+            scaled_next = min(scaled_next, fc.max_next_dcm)
         if robot_ok:
             com, vel = self._r_com, self._r_vel
             foot_x, foot_y = self._r_feet[stance][:2]
