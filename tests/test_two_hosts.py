@@ -44,6 +44,8 @@ def _netns_available() -> str | None:
 _why_not = _netns_available()
 pytestmark = [
     pytest.mark.slow,
+    # realtime on a shared 2-core VM: one rerun of a failed run (docs/results.md)
+    pytest.mark.flaky(reruns=1),
     pytest.mark.skipif(_why_not is not None, reason=f"two-host test: {_why_not}"),
 ]
 
