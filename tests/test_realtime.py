@@ -180,25 +180,22 @@ def _walks_only_after_engagement(m: dict, events: list[dict]) -> None:
     assert steps and min(e["tick"] for e in steps) > coupled[0]["tick"]  # no step before
 
 
-def test_realtime_pilot_first_then_robot(tmp_path) -> None:
-    """The pilot stands on the HMI before the robot side is up; the robot comes up standing,
-    the operator engages, the pilot walks."""
+@pytest.mark.parametrize(
+    ("name", "first", "then", "gap_s"),
+    [
+        # the pilot stands on the HMI before the robot side is up; the robot comes up
+        # standing, the operator engages, the pilot walks
+        ("pilot-first", HUMAN_SIDE, ROBOT_SIDE, 2.0),
+        # the robot side runs (and stands: no pilot data, no steps) before the HMI
+        ("robot-first", ROBOT_SIDE, HUMAN_SIDE, 3.0),
+    ],
+)
+def test_realtime_start_order(tmp_path, name, first, then, gap_s) -> None:
     scenario = tmp_path / "stand-10-then-walk.toml"
     scenario.write_text(STAND_THEN_WALK)
     m, events = run_in_order(
-        tmp_path / "pilot-first", HUMAN_SIDE, ROBOT_SIDE, gap_s=2.0, scenario=str(scenario),
+        tmp_path / name, first, then, gap_s=gap_s, scenario=str(scenario),
         engage_after_s=1.0, run_s=20.0,
-    )  # fmt: skip
-    _walks_only_after_engagement(m, events)
-
-
-def test_realtime_robot_first_then_pilot(tmp_path) -> None:
-    """The robot side runs (and stands, no pilot data, no steps) before the pilot's HMI."""
-    scenario = tmp_path / "stand-10-then-walk.toml"
-    scenario.write_text(STAND_THEN_WALK)
-    m, events = run_in_order(
-        tmp_path / "robot-first", ROBOT_SIDE, HUMAN_SIDE, gap_s=3.0, scenario=str(scenario),
-        engage_after_s=1.0, run_s=22.0,
     )  # fmt: skip
     _walks_only_after_engagement(m, events)
 

@@ -749,12 +749,28 @@ class ReferenceCore:
                 *(foot_x, foot_y),  # foothold
             )
         )
+        ref = self.reference_from(v, tick, t, hwr.phase, s, flags)
+        force = np.array((hx, hy))
+        force.flags.writeable = False
+        haptic = HapticCommand(
+            seq=self.n_out, tick=tick, t=t, force=force, limits=self.haptic_limits, flags=hflags
+        )
+        self.last_valid = ref
+        self.holding = False
+        return ReferenceOutput(ref, haptic)
+
+    def reference_from(
+        self, v: np.ndarray, tick: int, t: float, phase: int, s: float, flags: int
+    ) -> Reference:
+        """A Reference whose vectors are read-only views of ``v``: hwr_state, hwr_target,
+        com_pos, com_vel, cop, force_ff, foothold (16 values, in that order)."""
         v.flags.writeable = False
-        ref = Reference(
+        hwr = self.hwr
+        return Reference(
             seq=self.n_out,
             tick=tick,
             t=t,
-            phase=hwr.phase,
+            phase=phase,
             stance=hwr.stance,
             s=s,
             step_index=hwr.step_index,
@@ -770,14 +786,6 @@ class ReferenceCore:
             z_cl=self.z_cl_est,
             flags=flags,
         )
-        force = np.array((hx, hy))
-        force.flags.writeable = False
-        haptic = HapticCommand(
-            seq=self.n_out, tick=tick, t=t, force=force, limits=self.haptic_limits, flags=hflags
-        )
-        self.last_valid = ref
-        self.holding = False
-        return ReferenceOutput(ref, haptic)
 
     def _hold_last(self, tick: int, t: float, at_rest: bool) -> ReferenceOutput:
         """A non-finite result (it should not happen): hold the last valid Reference,

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common.messages import HapticCommand, HapticFlags, Phase, Reference, ReferenceFlags
+from common.messages import HapticCommand, HapticFlags, Phase, ReferenceFlags
 
 from .output import ReferenceOutput
 
@@ -51,25 +51,5 @@ class Standby:
         h_r = core.cfg.robot_model.lip_height
         # hwr_state, hwr_target, com_pos, com_vel, cop, force_ff, foothold
         v = np.array((hwr.x, 0.0, hwr.x_star, hwr.xd_star, x, y, h_r, 0, 0, 0, x, y, 0, 0, x, y))
-        v.flags.writeable = False
-        ref = Reference(
-            seq=core.n_out,
-            tick=tick,
-            t=stamp,
-            phase=Phase.DSP,
-            stance=hwr.stance,
-            s=1.0,
-            step_index=hwr.step_index,
-            hwr_state=v[0:2],
-            hwr_target=v[2:4],
-            com_pos=v[4:7],
-            com_vel=v[7:10],
-            cop=v[10:12],
-            force_ff=v[12:14],
-            foothold=v[14:16],
-            t_ssp=core.t_ssp_est,
-            t_dsp=core.t_dsp_est,
-            z_cl=core.z_cl_est,
-            flags=flags,
-        )
+        ref = core.reference_from(v, tick, stamp, Phase.DSP, 1.0, flags)
         return ReferenceOutput(ref, haptic)
