@@ -1,4 +1,4 @@
-"""Reference generator: core tick, Eq. 17 fit, and LIP helpers (measures, never asserts)."""
+"""Reference generator: core tick, Eq. 14 fit, and LIP helpers (measures, never asserts)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from services.reference.step_timing import StepTimeFit, eq17_start
 
 
 def _pilot_states(n: int, x_h: float) -> list[HumanState]:
-    """Stepping in place (Eq. 17 swings, alternating feet), like tests/test_reference_core."""
+    """Stepping in place (Eq. 14 swings, alternating feet), like tests/test_reference_core."""
     t_ssp, t_dsp, z_cl, w = 0.25, 0.075, 0.06, 0.175
     out = []
     for k in range(n):
@@ -83,13 +83,13 @@ def run() -> list[Row]:
     for n in (50, 150):
         fit = _fit(n)
         fit.refit()
-        rows.append(row(f"Eq. 17 LM refit, {n} samples (warm)", time_us(fit.refit, n=500)))
+        rows.append(row(f"Eq. 14 LM refit, {n} samples (warm)", time_us(fit.refit, n=500)))
 
         def cold(fit=fit) -> None:
             fit.p[:] = (eq17_start(0.007, 0.27, 0.055), 0.27, 0.055)
             fit.refit()
 
-        rows.append(row(f"Eq. 17 LM refit, {n} samples (cold start)", time_us(cold, n=300)))
+        rows.append(row(f"Eq. 14 LM refit, {n} samples (cold start)", time_us(cold, n=300)))
     from scipy.optimize import least_squares
 
     fit = _fit(150)

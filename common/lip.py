@@ -276,9 +276,9 @@ def two_step_to(
     return float(u0), float(u1)
 
 
-# -- Eq. 17: the swing-foot height the pilot is assumed to follow ---------------------------
+# -- Eq. 14: the swing-foot height the pilot is assumed to follow ---------------------------
 def swing_z(t: float, t_ssp: float, z_cl: float, z0: float = 0.0) -> float:
-    """p_z(s) = z0 + z_cl/2 (1 - cos(2 pi s)), s = t / T_SSP (clipped to one swing)."""  # Eq. 17
+    """p_z(s) = z0 + z_cl/2 (1 - cos(2 pi s)), s = t / T_SSP (clipped to one swing)."""  # Eq. 14
     s = min(max(t / t_ssp, 0.0), 1.0)
     return z0 + 0.5 * z_cl * (1.0 - math.cos(2.0 * math.pi * s))
 
@@ -286,12 +286,12 @@ def swing_z(t: float, t_ssp: float, z_cl: float, z0: float = 0.0) -> float:
 def swing_crossing_times(
     t_ssp: float, z_cl: float, swing_on_z: float, contact_z: float, z0: float = 0.0
 ) -> tuple[float, float]:
-    """When an Eq. 17 swing rises through ``swing_on_z`` and falls through ``contact_z``.
+    """When an Eq. 14 swing rises through ``swing_on_z`` and falls through ``contact_z``.
 
     The reference detects SSP with these thresholds, so the SSP it sees (and the HWR's
-    T_SSP) is t_down - t_up, shorter than the Eq. 17 period by the time spent below the
+    T_SSP) is t_down - t_up, shorter than the Eq. 14 period by the time spent below the
     thresholds; the DSP it sees is longer by the same amount.
-    """  # Eq. 17
+    """  # Eq. 14
 
     def s_at(height: float) -> float:
         c = 1.0 - 2.0 * (height - z0) / z_cl
@@ -303,7 +303,7 @@ def swing_crossing_times(
 def detected_gait(
     t_ssp: float, t_dsp: float, z_cl: float, swing_on_z: float, contact_z: float
 ) -> tuple[float, float]:
-    """(SSP, DSP) durations as the thresholded phase detector sees an Eq. 17 gait."""
+    """(SSP, DSP) durations as the thresholded phase detector sees an Eq. 14 gait."""
     t_up, t_down = swing_crossing_times(t_ssp, z_cl, swing_on_z, contact_z)
     ssp = t_down - t_up
     return ssp, t_dsp + (t_ssp - ssp)

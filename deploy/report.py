@@ -353,7 +353,7 @@ def write_figures(
     ax[0, 0].set(title="HWR phase diagram by direction", xlabel="x [m]", ylabel="xdot [m/s]")
     if ref is not None and human is not None:
         _swing_prediction(ax[0, 1], ref, human)
-    ax[0, 1].set(title="swing-z fit (Eq. 17) over one step", xlabel="t [s]", ylabel="cm")
+    ax[0, 1].set(title="swing-z fit (Eq. 14) over one step", xlabel="t [s]", ylabel="cm")
     _plot_stepping_and_position(ax[1, 0], ax[1, 1], human, robot, x0, tx)
     fig.tight_layout()
     fig.savefig(run / "fig8_backward.png", dpi=90)
@@ -384,7 +384,7 @@ def _plot_stepping_and_position(
 
 
 def _swing_prediction(a: Any, ref: Series, human: Series) -> None:
-    """A step in the middle of the run: measured swing z and the Eq. 17 curves predicted."""
+    """A step in the middle of the run: measured swing z and the Eq. 14 curves predicted."""
     ssp = ref["phase"] == 1
     starts = np.flatnonzero(np.diff(ssp.astype(int)) == 1) + 1
     if starts.size < 3:

@@ -1,4 +1,4 @@
-"""Force-distribution QP (Eq. 14): Clarabel native vs the CVXPY specification, constraints."""
+"""Force-distribution QP (Eq. 11): Clarabel native vs the CVXPY specification, constraints."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ SCHEDULES = (
 
 
 def _random_instance(rng: np.random.Generator, kin: RobotKinematics, robot, schedule):
-    """A feasible Eq. 14 instance from a random standing-like configuration of the real model."""
+    """A feasible Eq. 11 instance from a random standing-like configuration of the real model."""
     qpos = np.array(robot.stand_qpos)
     qpos[robot.qpos_idx] += rng.normal(0.0, 0.08, 10)
     qpos[robot.qpos_idx] = np.clip(

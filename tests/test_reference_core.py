@@ -20,7 +20,7 @@ G = 9.81
 
 @dataclass
 class ScriptedPilot:
-    """A pilot stepping in place: Eq. 17 swings, alternating feet, frontal P2 orbit.
+    """A pilot stepping in place: Eq. 14 swings, alternating feet, frontal P2 orbit.
 
     The schedule is periodic from t = 0: DSP, SSP (right foot swings), DSP, SSP (left
     swings), ... Sagittal: the CoM is held at ``x_h(t)`` (the lean). Frontal: the pilot's

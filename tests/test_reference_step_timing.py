@@ -1,4 +1,4 @@
-"""Adaptive step timing: the Eq. 17 fit (own Levenberg-Marquardt) on synthetic swings."""
+"""Adaptive step timing: the Eq. 14 fit (own Levenberg-Marquardt) on synthetic swings."""
 
 from __future__ import annotations
 

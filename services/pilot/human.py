@@ -1,7 +1,7 @@
 """The pilot's body: a human LIP stepping in place on the HMI (pure, seeded).
 
 - Gait: alternating steps; each step is a DSP (both feet down) then an SSP whose swing
-  foot height follows Eq. 17 with a height z_cl drawn per step, plus sensor noise.
+  foot height follows Eq. 14 with a height z_cl drawn per step, plus sensor noise.
   Durations are drawn per step around the scenario's T_SSP / T_DSP (jitter), with an
   optional chance of a long, lingering DSP.
 - Sagittal: the CoM along the HMI x_H follows the lean the pilot chooses through a
@@ -381,14 +381,14 @@ class HumanModel:
             self._swing_to[1] = y_land
             x_land = self.x + self.xd * remaining
             self._swing_to[0] = x_land + plan.noise_x
-        # Eq. 16 in x, y and Eq. 17 in z, with their time derivatives
+        # Eq. 13 in x, y and Eq. 14 in z, with their time derivatives
         c1, s1 = math.cos(math.pi * s), math.sin(math.pi * s)
         frm, to = self._swing_from, self._swing_to
         foot, vel = self.foot[sw], self.foot_vel[sw]
         for i in (0, 1):
-            foot[i] = 0.5 * ((1 + c1) * frm[i] + (1 - c1) * to[i])  # Eq. 16
+            foot[i] = 0.5 * ((1 + c1) * frm[i] + (1 - c1) * to[i])  # Eq. 13
             vel[i] = 0.5 * (to[i] - frm[i]) * math.pi * s1 / plan.t_ssp
-        foot[2] = lip.swing_z(self.phase_t, plan.t_ssp, plan.z_cl)  # Eq. 17
+        foot[2] = lip.swing_z(self.phase_t, plan.t_ssp, plan.z_cl)  # Eq. 14
         vel[2] = 0.5 * plan.z_cl * 2 * math.pi / plan.t_ssp * math.sin(2 * math.pi * s)
         self._feet_still(st)
 

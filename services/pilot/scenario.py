@@ -23,7 +23,7 @@ SCENARIO_DIR = Path(__file__).parent / "scenarios"
 @dataclass(frozen=True)
 class GaitSpec:
     stepping: bool = True
-    t_ssp: float = 0.30  # Eq. 17 period of one swing [s]
+    t_ssp: float = 0.30  # Eq. 14 period of one swing [s]
     t_ssp_jitter: float = 0.015  # standard deviation per step [s]
     t_dsp: float = 0.08  # [s]
     t_dsp_jitter: float = 0.01

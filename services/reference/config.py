@@ -20,7 +20,7 @@ class PhaseDetectionConfig:
 
 @dataclass
 class StepTimingConfig:
-    """Eq. 17 fit of the swing-foot height (damped least squares, Levenberg-Marquardt)."""
+    """Eq. 14 fit of the swing-foot height (damped least squares, Levenberg-Marquardt)."""
 
     refit_every: int = 5  # ticks between refits (200 Hz at 1 kHz)
     min_samples: int = 20  # no fit before this many swing samples

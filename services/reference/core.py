@@ -1,7 +1,7 @@
 """The reference generator's pure core: HumanState + RobotState -> Reference, HapticCommand.
 
 One ``step`` per tick, no I/O and no clock: the caller passes the tick and its time.
-Pieces: phase.py (pilot phase and step events), step_timing.py (Eq. 17 fit), hwr.py
+Pieces: phase.py (pilot phase and step events), step_timing.py (Eq. 14 fit), hwr.py
 (Algorithm 1), scaling.py, bilateral.py, foothold.py. The frontal reference is the
 pilot's own lateral motion; when the pilot is stale (or a standstill is requested) an
 autonomous frontal H-LIP takes over and both planes are brought to rest.
@@ -50,7 +50,7 @@ class ReferenceCore:
         self.swing_on_z = hu.swing_on_z if pc.swing_on_z is None else pc.swing_on_z
         self.contact_z = hu.contact_z if pc.contact_z is None else pc.contact_z
         self.max_step = rm.max_step if cfg.foothold.max_step is None else cfg.foothold.max_step
-        # What the thresholded detector sees of the nominal gait (Eq. 17 swing).
+        # What the thresholded detector sees of the nominal gait (Eq. 14 swing).
         self.nominal_ssp, self.nominal_dsp = lip.detected_gait(
             cfg.gait.t_ssp, cfg.gait.t_dsp, cfg.gait.z_cl, self.swing_on_z, self.contact_z
         )
@@ -115,7 +115,7 @@ class ReferenceCore:
         self.t_ssp_est = self.nominal_ssp  # detected SSP duration, current step
         self.t_ssp_prior = self.nominal_ssp  # last step's measured SSP duration
         self.t_dsp_est = self.nominal_dsp
-        self.eq17_prior = (cfg.gait.t_ssp, cfg.gait.z_cl)  # last step's Eq. 17 fit
+        self.eq17_prior = (cfg.gait.t_ssp, cfg.gait.z_cl)  # last step's Eq. 14 fit
         self.z_cl_est = cfg.gait.z_cl
         self._robot_ok = False
         self.human: HumanState | None = None
@@ -234,7 +234,7 @@ class ReferenceCore:
         elif upd is not None and upd.transition != NONE:
             transition, stance = upd.transition, upd.stance
 
-        # -- step timing (Eq. 17 fit) and the HWR's duration estimates ---------------------
+        # -- step timing (Eq. 14 fit) and the HWR's duration estimates ---------------------
         hwr = self.hwr
         if transition == S2D:
             measured = hwr.t + self.dt

@@ -1,6 +1,6 @@
-"""Adaptive step timing: fit the current swing's foot height to Eq. 17, during the swing.
+"""Adaptive step timing: fit the current swing's foot height to Eq. 14, during the swing.
 
-Model (Eq. 17 with the swing's own start time t0 unknown, since the phase detector sees
+Model (Eq. 14 with the swing's own start time t0 unknown, since the phase detector sees
 the lift-off only once the foot passes 7 mm):
 
     z(t) = z0 + z_cl / 2 * (1 - cos(2 pi (t - t0) / T)),   t measured from detection,
@@ -24,15 +24,15 @@ TWO_PI = 2.0 * math.pi
 
 @dataclass
 class SwingFit:
-    t0: float  # start of the Eq. 17 swing, relative to the SSP detection [s]
-    t_ssp: float  # Eq. 17 period T_SSP [s]
-    z_cl: float  # Eq. 17 clearance [m]
+    t0: float  # start of the Eq. 14 swing, relative to the SSP detection [s]
+    t_ssp: float  # Eq. 14 period T_SSP [s]
+    z_cl: float  # Eq. 14 clearance [m]
     rms: float  # residual RMS [m]
     n: int  # samples used
 
 
 def eq17_start(z_detect: float, t_ssp: float, z_cl: float) -> float:
-    """t0 such that an Eq. 17 swing is at height ``z_detect`` at t = 0 (rising)."""
+    """t0 such that an Eq. 14 swing is at height ``z_detect`` at t = 0 (rising)."""
     c = 1.0 - 2.0 * z_detect / z_cl
     return -math.acos(min(max(c, -1.0), 1.0)) / TWO_PI * t_ssp
 
@@ -169,13 +169,13 @@ class StepTimeFit:
 
     @staticmethod
     def model(t: np.ndarray | float, p: np.ndarray) -> np.ndarray | float:
-        """Eq. 17 height above z0 at time t (from detection) for p = (t0, T, z_cl)."""
-        return 0.5 * p[2] * (1.0 - np.cos(TWO_PI * (t - p[0]) / p[1]))  # Eq. 17
+        """Eq. 14 height above z0 at time t (from detection) for p = (t0, T, z_cl)."""
+        return 0.5 * p[2] * (1.0 - np.cos(TWO_PI * (t - p[0]) / p[1]))  # Eq. 14
 
     def _normal_equations(
         self, t: np.ndarray, dz: np.ndarray, p: tuple[float, float, float]
     ) -> tuple[list[list[float]], list[float], float]:
-        """J^T J, J^T r and the cost at p (residuals of Eq. 17 plus the weak prior).
+        """J^T J, J^T r and the cost at p (residuals of Eq. 14 plus the weak prior).
 
         The columns of J are c_i u_i: u = (sin phi, tau sin phi, 1 - cos phi) with the
         constants c = (-pi z_cl / T, -pi z_cl / T^2, 1/2). The rows u and r go in a
@@ -192,10 +192,10 @@ class StepTimeFit:
         np.cos(r, out=one_c)
         np.subtract(1.0, one_c, out=one_c)
         np.multiply(one_c, 0.5 * zc, out=r)
-        r -= dz  # Eq. 17 residual
+        r -= dz  # Eq. 14 residual
         np.multiply(sin, tau, out=tau_sin)
         G = (A @ A.T).tolist()
-        c0 = -0.5 * zc * TWO_PI / T  # J = [c0 sin, c1 tau sin, c2 (1 - cos)] (Eq. 17)
+        c0 = -0.5 * zc * TWO_PI / T  # J = [c0 sin, c1 tau sin, c2 (1 - cos)] (Eq. 14)
         c1 = c0 / T
         c2 = 0.5
         JtJ = [
