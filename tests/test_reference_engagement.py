@@ -52,7 +52,8 @@ def step_starts(outs) -> list[int]:
 def test_standby_holds_the_robot_standing_while_the_pilot_steps():
     core = ReferenceCore(ReferenceConfig())
     outs = drive(core, ScriptedPilot(x_h=0.05), range(3000))
-    assert outs[0].reference is None  # no robot state yet: nothing to send
+    # no robot state yet: a Reference that says so, which the controller stands alone on
+    assert outs[0].reference.flags & ReferenceFlags.ROBOT_STALE
     refs = [o.reference for o in outs[1:]]
     assert all(r.phase == Phase.DSP for r in refs)
     assert {r.step_index for r in refs} == {0}
@@ -106,7 +107,7 @@ def test_no_coupling_without_pilot_data_or_without_the_robot():
     core2 = ReferenceCore(ReferenceConfig())
     core2.engage()
     outs = drive(core2, ScriptedPilot(), range(500), robot=None)
-    assert all(o.reference is None for o in outs)
+    assert all(o.reference.flags & ReferenceFlags.ROBOT_STALE for o in outs)
     assert core2.engagement.state == ENGAGING
 
 

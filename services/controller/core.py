@@ -26,6 +26,7 @@ from common.messages import (
     MotorCommand,
     Phase,
     Reference,
+    ReferenceFlags,
     RobotState,
 )
 from common.robot import RobotModel, load_robot, torque_speed_limit
@@ -48,6 +49,7 @@ from services.controller.swing_pd import swing_pd
 from services.controller.torso_pd import TorsoPD
 
 QP_SOLVED, QP_REUSED, QP_FAILED = 0, 1, 2
+_NO_ROBOT_REFERENCE = ReferenceFlags.STANDBY | ReferenceFlags.ROBOT_STALE
 FD_DT = 1e-3  # s, finite-difference step for the desired joint velocity through IK
 
 
@@ -206,6 +208,8 @@ class ControllerCore:
         if not (_finite(qpos) and _finite(qvel)):
             events.append(("fault", {"reason": "non-finite robot state"}))
             return self._safe(robot, tick, seq, events, keep_state=True)
+        if ref is not None and ref.flags & _NO_ROBOT_REFERENCE == _NO_ROBOT_REFERENCE:
+            ref = None  # a standby Reference made before the robot was known: stand alone
         if ref is not None and not _ref_finite(ref):
             events.append(("fault", {"reason": "non-finite reference"}))
             ref = None

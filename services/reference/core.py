@@ -793,8 +793,9 @@ class ReferenceCore:
         self.n_out += 1
         self.nonfinite += 1
         last = self.last_valid
-        ref = None  # nothing valid yet: send none (the controller stands on its own)
-        if last is not None:
+        if last is None:  # nothing valid yet: a Reference that says so (standby's)
+            ref = self.standby.output(self, tick, t).reference
+        else:
             flags = last.flags & ~ReferenceFlags.STANDSTILL  # STANDSTILL is of this tick
             if at_rest:
                 flags |= ReferenceFlags.STANDSTILL

@@ -2,8 +2,9 @@
 
 The robot is held standing where it is: CoM over the midpoint of its feet as they were
 when standby began (or where the last standstill ended), at rest, DSP, no new step index,
-so the controller never starts a step. No Reference at all until the robot's state is
-known (the controller then stands on its own); the haptic force is zero throughout.
+so the controller never starts a step. Until the robot's state is known the Reference is
+flagged ROBOT_STALE with no content (the controller then stands on its own); the haptic
+force is zero throughout.
 """
 
 from __future__ import annotations
@@ -39,7 +40,11 @@ class Standby:
             flags=HapticFlags.STALE if stale else 0,
         )
         if core.robot is None:
-            return ReferenceOutput(None, haptic)
+            # nothing known of the robot: a Reference that says so (lockstep consumers wait
+            # for every tick's); the controller stands on its own on it
+            flags = ReferenceFlags.STANDSTILL | ReferenceFlags.STANDBY | ReferenceFlags.ROBOT_STALE
+            ref = core.reference_from(np.zeros(16), tick, stamp, Phase.DSP, 1.0, flags)
+            return ReferenceOutput(ref, haptic)
         if self.target is None:
             feet = core._r_feet
             self.target = (0.5 * (feet[0][0] + feet[1][0]), 0.5 * (feet[0][1] + feet[1][1]))
