@@ -62,7 +62,8 @@ class InProcessStack:
             _cfg(ControllerConfig, endpoint, mode, ov.get("controller", ()))
         )
         self.nodes["reference"] = ReferenceNode(
-            _cfg(ReferenceConfig, endpoint, mode, ov.get("reference", ()))
+            # the operator's engage from the start, as `telelocomotion run` sends it
+            _cfg(ReferenceConfig, endpoint, mode, ["engage.auto=true", *ov.get("reference", ())])
         )
         gateway = HmiGatewayNode(
             _cfg(

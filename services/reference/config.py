@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -150,8 +149,8 @@ class DspHoldConfig:
     early: bool = False
     # a held DSP whose robot DCM is this far outside the polygon (raw) cannot be stopped by
     # any CoP of the feet: the robot steps on its own (the autonomous standstill's capture
-    # steps), then follows the pilot again once at rest. inf = never (tried, worse)
-    capture_outside: float = math.inf
+    # steps), then follows the pilot again once at rest. None = never (tried, worse)
+    capture_outside: float | None = None
     early_margin: float = 0.0
     early_min_s: float = 0.03
 

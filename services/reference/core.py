@@ -200,7 +200,7 @@ class ReferenceCore:
             events.append(("pilot_resumed", {"standstill": self.autonomous}))
         self.stale = stale_now and h is not None
         if (
-            math.isfinite(self.cfg.dsp_hold.capture_outside)
+            self.cfg.dsp_hold.capture_outside is not None
             and self.hwr.holding
             and not self.autonomous
             and robot_ok
