@@ -215,13 +215,15 @@ def _touchdown_sync(events: list[dict[str, Any]]) -> dict[str, float]:
 
 def _ticks_missed(health: list[dict[str, Any]], sim_time_s: float) -> float | None:
     """Realtime: the share of the sim's 1 ms periods its pacer missed (overruns: periods
-    with no physics step, so sim time fell behind the wall clock); None in lockstep."""
+    it woke too late for; it steps them on return, ``sim.max_catch_up_ticks``, so sim time
+    keeps the wall clock, but the controller's command was held over them); None in
+    lockstep."""
     sim = [h for h in health if h.get("service") == "sim"]
     if not sim or sim_time_s <= 0.0:
         return None
     missed = float(sim[-1].get("counters", {}).get("overruns", 0))
-    stepped = sim_time_s / DT
-    return missed / (missed + stepped)
+    stepped = sim_time_s / DT  # caught-up periods included
+    return min(1.0, missed / stepped)
 
 
 def _rejected(health: list[dict[str, Any]]) -> dict[str, int]:
@@ -499,7 +501,7 @@ def _markdown(m: dict[str, Any], figures: list[str]) -> str:
         lines.append(f"| QP solved | {100 * m['qp_solved_share']:.3f} % of ticks |")
     if m.get("mode") == "realtime" and m.get("sim_ticks_missed_share") is not None:
         lines.append(
-            f"| sim 1 ms ticks missed (realtime) | {100 * m['sim_ticks_missed_share']:.2f} % |"
+            f"| sim 1 ms periods missed, stepped late (realtime) | {100 * m['sim_ticks_missed_share']:.2f} % |"
         )
         lines.append(
             f"| QP solve p50 / p99 | {m['qp_solve_ms']['p50']:.3f} / "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import subprocess
+import threading
 import sys
 import time
 from pathlib import Path
@@ -272,3 +273,46 @@ def test_lost_controller_means_damping_not_a_frozen_robot(make_cfg, zenoh_cfg) -
         node.stop()
         assert node.join(3.0)
         client.close()
+
+
+def _ticks_per_wall_tick_when_starved(make_cfg, zenoh_cfg, catch_up: int) -> float:
+    """Sim ticks per wall-clock period while the loop loses 5 ms every 10 periods (as a
+    loaded host takes the CPU away: the periods in between are missed)."""
+    client = Client(zenoh_cfg)
+    node = SimNode(sim_cfg(make_cfg, mode="realtime", max_catch_up_ticks=catch_up))
+    answer = node.process_control
+    calls = [0]
+    starve = threading.Event()
+
+    def process_control_then_lose_the_cpu() -> int:
+        calls[0] += 1
+        if starve.is_set() and calls[0] % 10 == 0:
+            time.sleep(0.005)
+        return answer()
+
+    node.process_control = process_control_then_lose_the_cpu
+    try:
+        time.sleep(0.3)
+        node.start()
+        end = time.monotonic() + 5.0
+        while node.steps == 0 and time.monotonic() < end:  # a command releases the robot
+            client.answer(client.next_state())
+        assert node.steps > 0
+        starve.set()
+        tick0, t0 = node.core.tick, time.monotonic()
+        time.sleep(1.0)
+        ticks, wall = node.core.tick - tick0, time.monotonic() - t0
+        return ticks / (wall / node.core.dt)
+    finally:
+        node.stop()
+        assert node.join(5.0)
+        client.close()
+
+
+def test_realtime_sim_time_keeps_the_wall_clock_when_periods_are_missed(
+    make_cfg, zenoh_cfg
+) -> None:
+    behind = _ticks_per_wall_tick_when_starved(make_cfg, zenoh_cfg, catch_up=0)
+    kept = _ticks_per_wall_tick_when_starved(make_cfg, zenoh_cfg, catch_up=50)
+    assert behind < 0.9, (behind, kept)  # the starvation is real: without catching up, lag
+    assert kept > 0.97, (behind, kept)

@@ -42,6 +42,10 @@ class SimSettings:
     stale_damping: float = 2.0
     # realtime: the last command is held this long [s], then the motors go to damping.
     stale_command_s: float = 0.02
+    # realtime: periods the pacer missed are stepped on return (physics keeps the wall
+    # clock, like the world a real robot lives in), up to this many at once [ticks]; a
+    # longer stall is counted (``stalls``) and the robot's time falls behind by the rest.
+    max_catch_up_ticks: int = 50
     start_paused: bool = False
     fall: FallConfig = field(default_factory=FallConfig)
     push: PushConfig = field(default_factory=PushConfig)

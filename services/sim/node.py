@@ -5,7 +5,8 @@ the lockstep timeout is a fault (reported by the input); the sim then republishe
 and keeps waiting, so a restarted controller can pick the run up again.
 
 realtime: paced at 1/dt by the wall clock. Each tick publishes RobotState(k), sleeps to the
-period, takes the newest command and steps. Until the first MotorCommand the robot is held
+period, takes the newest command and steps; periods the process missed are stepped too, under
+the held command (``sim.max_catch_up_ticks``), so sim time keeps the wall clock. Until the first MotorCommand the robot is held
 at its start (no physics step, RobotState(0) republished each period), whatever order the
 processes come up in. The last command is held for
 ``sim.stale_command_s`` (20 ms); older than that the motors go to joint damping. A command
@@ -130,6 +131,7 @@ class SimNode(Node):
         clock = time.perf_counter
         pacer = Pacer(self.cfg.timing.dt)
         stale_s = self.cfg.sim.stale_command_s
+        max_catch_up = max(0, self.cfg.sim.max_catch_up_ticks)
         while not self.stopping.is_set():
             self.process_control()
             self._publish_events()
@@ -140,7 +142,7 @@ class SimNode(Node):
                 return
             tick = self.core.tick
             self._publish_state()
-            pacer.wait()
+            missed = pacer.wait()
             t0 = clock()
             newest = self.cmd_in.poll()
             if newest is not None:
@@ -161,8 +163,16 @@ class SimNode(Node):
                     self.set_state("degraded")
             elif self.state == "degraded":
                 self.set_state("active")
-            self.core.step(cmd)
-            self.steps += 1
+            # The periods this process lost (the CPU was elsewhere) pass for the robot too,
+            # under the command it holds: sim time stays on the wall clock the pilot keeps.
+            catch_up = min(missed, max_catch_up)
+            if missed > max_catch_up:
+                self.count("stalls")
+            if catch_up:
+                self.count("catch_up_ticks", catch_up)
+            for _ in range(1 + catch_up):
+                self.core.step(cmd)
+                self.steps += 1
             self.record_tick(clock() - t0)
             self.counters["overruns"] = pacer.overruns
 
