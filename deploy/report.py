@@ -501,7 +501,8 @@ def _markdown(m: dict[str, Any], figures: list[str]) -> str:
         lines.append(f"| QP solved | {100 * m['qp_solved_share']:.3f} % of ticks |")
     if m.get("mode") == "realtime" and m.get("sim_ticks_missed_share") is not None:
         lines.append(
-            f"| sim 1 ms periods missed, stepped late (realtime) | {100 * m['sim_ticks_missed_share']:.2f} % |"
+            "| sim 1 ms periods missed, stepped late (realtime) | "
+            f"{100 * m['sim_ticks_missed_share']:.2f} % |"
         )
         lines.append(
             f"| QP solve p50 / p99 | {m['qp_solve_ms']['p50']:.3f} / "

@@ -5,10 +5,11 @@ the lockstep timeout is a fault (reported by the input); the sim then republishe
 and keeps waiting, so a restarted controller can pick the run up again.
 
 realtime: paced at 1/dt by the wall clock. Each tick publishes RobotState(k), sleeps to the
-period, takes the newest command and steps; periods the process missed are stepped too, under
-the held command (``sim.max_catch_up_ticks``), so sim time keeps the wall clock. Until the first MotorCommand the robot is held
-at its start (no physics step, RobotState(0) republished each period), whatever order the
-processes come up in. The last command is held for
+period, takes the newest command and steps; periods the process missed are stepped too,
+under the held command (``sim.max_catch_up_ticks``), so sim time keeps the wall clock.
+Until the first MotorCommand the robot is held at its start (no physics step, RobotState(0)
+republished each period), whatever order the processes come up in. The last command is
+held for
 ``sim.stale_command_s`` (20 ms); older than that the motors go to joint damping. A command
 that answers a state older than the last one published is counted ``late``.
 
