@@ -17,16 +17,14 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import json
 import logging
 import math
 import os
-import signal
-import struct
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
@@ -37,6 +35,7 @@ import zenoh
 from common import config as config_mod
 from common.config import ServiceConfig, ZenohConfig
 from common.keys import Keys
+from common.local_bus import LocalBus
 from common.messages import DecodeError, Event, Health, Message, to_jsonable
 
 log = logging.getLogger("telelocomotion.node")
@@ -109,8 +108,6 @@ def open_router(
     return open_session(zc)
 
 
-LOOP_JOIN_S = 1.5  # s a stopped node's loop gets to return before the process leaves
-
 # QoS presets of DESIGN section 3.
 _QOS: dict[str, dict[str, Any]] = {
     "control": {
@@ -150,6 +147,9 @@ class Publisher:
     ``only_when_matched``: skip the encode and the put while no subscriber matches the key
     (Zenoh's matching status), for streams nobody may be listening to (ControllerStatus at
     1 kHz: the recorder takes the decimated copy). The recording copy is always sent.
+
+    ``bus``: the process's LocalBus when a placement put several nodes in it: the message
+    object goes to the inputs of this process, the encoded one to Zenoh for the others.
     """
 
     def __init__(
@@ -161,20 +161,25 @@ class Publisher:
         record_every: int = 0,
         record_qos: str = "bulk",
         only_when_matched: bool = False,
+        bus: LocalBus | None = None,
     ) -> None:
         if qos not in _QOS:
             raise ValueError(f"qos {qos!r}: allowed values: control, event, bulk")
         if record_every < 0:
             raise ValueError(f"record.every must be >= 0, got {record_every}")
         self.key = key
-        self._pub = session.declare_publisher(key, **_QOS[qos])
+        self._bus = bus
+        # With a bus, Zenoh carries a message to the other processes only.
+        where = {} if bus is None else {"allowed_destination": zenoh.Locality.REMOTE}
+        self._pub = session.declare_publisher(key, **_QOS[qos], **where)
         self._seq = 0
         self.sent = 0
         self._calls = 0  # puts asked for: numbers the recording copies of tick-less messages
         self.skipped = 0  # puts not made: nobody matched (only_when_matched)
         self._every = record_every
+        self._rec_key = record_key
         self._rec = (
-            session.declare_publisher(record_key, **_QOS[record_qos])
+            session.declare_publisher(record_key, **_QOS[record_qos], **where)
             if record_key is not None and record_every > 0
             else None
         )
@@ -198,14 +203,26 @@ class Publisher:
 
     def wanted(self, tick: int) -> bool:
         """Whether ``put`` of a message of ``tick`` would send anything."""
-        return self.matched or self._copy_due(tick)
+        return (
+            self.matched
+            or self._copy_due(tick)
+            or (self._bus is not None and bool(self._bus.subscribers(self.key)))
+        )
 
     def put(self, msg: Message) -> None:
         copy = self._copy_due(msg.tick)
         self._calls += 1
+        local = 0
+        if self._bus is not None:
+            local = self._bus.deliver(self.key, msg)
+            if copy:
+                self._bus.deliver(self._rec_key, msg)  # type: ignore[arg-type]
         matched = self.matched
         if not matched:
-            self.skipped += 1
+            if local:
+                self.sent += 1
+            else:
+                self.skipped += 1
             if not copy:
                 return
         payload = msg.to_bytes()
@@ -243,6 +260,7 @@ class _Input(Generic[M]):
         key: str,
         cls: type[M],
         handler: Any,
+        local_capacity: int = 1,
     ) -> None:
         self.key = key
         self.cls = cls
@@ -253,6 +271,37 @@ class _Input(Generic[M]):
         self.latest_time = -math.inf  # monotonic time of receipt of `latest`
         self.received = 0
         self.rejected = 0
+        # Messages from nodes of this process (a placement's LocalBus), already decoded;
+        # a full queue drops its oldest, as the ring of a latest-value input does.
+        self._local: deque[M] = deque(maxlen=local_capacity)
+        self._bus = node.bus
+        if self._bus is not None:
+            self._bus.register(self)
+
+    # -- the local bus -------------------------------------------------------------
+    def deliver(self, msg: Any) -> None:
+        """Called by a publisher of this process (any thread): queue, wake a blocked loop."""
+        if type(msg) is not self.cls:  # another type on a matching key: through the codec
+            try:
+                msg = self.cls.from_bytes(msg.to_bytes())
+            except DecodeError as exc:
+                self.rejected += 1
+                self._node.counters.add("rejected")
+                self._node.last_reject = str(exc)
+                return
+        local = self._local
+        if len(local) == local.maxlen and local.maxlen > 1:
+            self._node.counters.add("dropped")
+        local.append(msg)
+        if self._deadline:  # the loop is blocked in recv(): only a sample returns it
+            self.wake()
+
+    def _take_local(self) -> M:
+        msg = self._local.popleft()
+        self.received += 1
+        self.latest = msg
+        self.latest_time = time.monotonic()
+        return msg
 
     # -- decoding ------------------------------------------------------------------
     def _decode(self, sample: Any) -> M | None:
@@ -274,6 +323,8 @@ class _Input(Generic[M]):
     def _try(self) -> M | None:
         """Decode everything queued, returning the newest valid message."""
         newest = None
+        while self._local:
+            newest = self._take_local()
         while True:
             sample = self._sub.try_recv()
             if sample is None:
@@ -286,6 +337,8 @@ class _Input(Generic[M]):
         """Block until a sample or a wake-up; returns (message or None, woke_up)."""
         self._deadline = deadline
         try:
+            if self._local:  # after the deadline is set: a later deliver() wakes recv()
+                return self._take_local(), False
             sample = self._sub.recv()
         finally:
             self._deadline = 0.0
@@ -305,6 +358,8 @@ class _Input(Generic[M]):
         return (time.monotonic() if now is None else now) - self.latest_time
 
     def undeclare(self) -> None:
+        if self._bus is not None:
+            self._bus.unregister(self)
         self._sub.undeclare()
 
 
@@ -347,10 +402,12 @@ class FifoInput(_Input[M]):
     """A queue of messages (events): drain() returns every message since the last call."""
 
     def __init__(self, node: Node, key: str, cls: type[M], capacity: int = 1024) -> None:
-        super().__init__(node, key, cls, zenoh.handlers.FifoChannel(capacity))
+        super().__init__(node, key, cls, zenoh.handlers.FifoChannel(capacity), capacity)
 
     def drain(self) -> list[M]:
         out = []
+        while self._local:
+            out.append(self._take_local())
         while True:
             sample = self._sub.try_recv()
             if sample is None:
@@ -366,7 +423,7 @@ class LockstepInput(_Input[M]):
     def __init__(
         self, node: Node, key: str, cls: type[M], capacity: int = 256, max_ahead: int = 64
     ) -> None:
-        super().__init__(node, key, cls, zenoh.handlers.FifoChannel(capacity))
+        super().__init__(node, key, cls, zenoh.handlers.FifoChannel(capacity), capacity)
         self._ahead: dict[int, M] = {}
         self._max_ahead = max_ahead
         self.timeout = node.cfg.timing.lockstep_timeout_s
@@ -393,8 +450,8 @@ class LockstepInput(_Input[M]):
         for t in sorted(self._ahead):
             if tick - window <= t <= tick:
                 found = self._ahead.pop(t)
-        while (sample := self._sub.try_recv()) is not None:
-            got = self._decode(sample)
+        while self._local or (sample := self._sub.try_recv()) is not None:
+            got = self._take_local() if self._local else self._decode(sample)
             if got is None:
                 continue
             if tick - window <= got.tick <= tick:
@@ -418,6 +475,10 @@ class LockstepInput(_Input[M]):
         timeout = self.timeout if timeout is None else timeout
         deadline = time.monotonic() + timeout
         # Fast path: whatever is already queued.
+        while self._local:
+            msg = self._take_local()
+            if self._file(msg, tick) is not None:
+                return msg
         while (sample := self._sub.try_recv()) is not None:
             msg = self._decode(sample)
             if msg is not None and self._file(msg, tick) is not None:
@@ -500,8 +561,10 @@ class Node:
         name: str,
         cfg: ServiceConfig,
         session: zenoh.Session | None = None,
+        bus: LocalBus | None = None,
     ) -> None:
         self.name = name
+        self.bus = bus  # set by a placement that runs several nodes in one process
         self.cfg = cfg
         self.keys = Keys(cfg.robot)
         self.stopping = threading.Event()
@@ -540,7 +603,9 @@ class Node:
         every = self.cfg.record.every if record and qos != "event" else 0
         rec_qos = "record_lockstep" if self.lockstep else "bulk"
         rec_key = self.keys.rec(key) if every else None
-        pub = Publisher(self.session, key, qos, rec_key, every, rec_qos, only_when_matched)
+        pub = Publisher(
+            self.session, key, qos, rec_key, every, rec_qos, only_when_matched, self.bus
+        )
         self._publishers.append(pub)
         return pub
 
@@ -769,159 +834,9 @@ class Node:
     @classmethod
     def main(cls, cfg_cls: type[ServiceConfig], argv: Sequence[str] | None = None) -> int:
         """``python -m services.<name>``: parse args, run until done or signalled."""
-        args = service_argparser(cls.SERVICE).parse_args(argv)
-        logging.basicConfig(
-            level=args.log_level.upper(),
-            format=f"%(asctime)s {cls.SERVICE} %(levelname)s %(message)s",
-        )
-        try:
-            cfg = load_service_config(cfg_cls, args)
-        except config_mod.ConfigError as exc:
-            print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
-            return 2
-        if args.print_config:
-            sys.stdout.write(
-                config_mod.dumps_toml(
-                    config_mod.to_dict(cfg), header=f"resolved config of {cls.SERVICE}"
-                )
-            )
-            return 0
-        # Before any thread exists, so that all (Zenoh's too) inherit placement and policy.
-        pin_cpus(cfg.timing.cpus, cls.SERVICE)
-        try:
-            set_rt_priority(cfg.timing.rt_priority, cls.SERVICE)
-            hold_cpu_dma_latency(cfg.timing.cpu_dma_latency_us, cls.SERVICE)
-        except ValueError as exc:
-            print(f"{cls.SERVICE}: config error: {exc}", file=sys.stderr)
-            return 2
-        stop = threading.Event()
+        from common.process import Member, run_process
 
-        def on_signal(signum: int, _frame: Any) -> None:
-            stop.set()
-
-        signal.signal(signal.SIGTERM, on_signal)
-        signal.signal(signal.SIGINT, on_signal)
-        stop_with_parent()  # after the handler: the launcher's death is a clean stop
-        try:
-            node = cls(cfg)  # type: ignore[call-arg]
-        except Exception as exc:
-            print(f"{cls.SERVICE}: cannot start: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 1
-        # What exists now (modules, models, matrices) lives as long as the process: keep it
-        # out of the collector's generations so a collection in the loop stays short.
-        gc.collect()
-        gc.freeze()
-        thread = node.start()
-        # The main thread stays in Python so that signal handlers run promptly.
-        while thread.is_alive() and not stop.is_set():
-            stop.wait(0.05)
-        node.stop()
-        thread.join(LOOP_JOIN_S)
-        if thread.is_alive():
-            # The loop is stuck where stopping cannot reach it (a blocking put to a peer
-            # that never drains, a wedged library call). Interpreter shutdown would join it
-            # forever: leave now. The peers see the liveliness token go and fault.
-            print(f"{cls.SERVICE}: loop did not stop within {LOOP_JOIN_S} s; exiting",
-                  file=sys.stderr, flush=True)  # fmt: skip
-            with contextlib.suppress(Exception):
-                sys.stdout.flush()
-            os._exit(1)
-        return node.exit_code
-
-
-def pin_cpus(cpus: Sequence[int], who: str) -> None:
-    """Run this process on ``cpus`` (those that exist here); no-op when empty."""
-    if not cpus or not hasattr(os, "sched_setaffinity"):
-        return
-    allowed = os.sched_getaffinity(0)
-    usable = sorted(set(cpus) & allowed)
-    if not usable:
-        log.warning("%s: timing.cpus %s: none of them is available (have %s); not pinned",
-                    who, list(cpus), sorted(allowed))  # fmt: skip
-        return
-    os.sched_setaffinity(0, usable)
-
-
-PARENT_PID_ENV = "TL_PARENT_PID"  # set by the launcher for the processes of one run
-
-
-def stop_with_parent() -> None:
-    """SIGTERM this process when the launcher that started it dies, even by SIGKILL.
-
-    Only when the launcher asked (``TL_PARENT_PID``): `telelocomotion up` leaves a stack
-    running on purpose. Linux only (PR_SET_PDEATHSIG); elsewhere nothing happens.
-    """
-    want = os.environ.get(PARENT_PID_ENV)
-    if not want or not sys.platform.startswith("linux"):
-        return
-    import ctypes
-
-    pr_set_pdeathsig = 1
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0) != 0:
-        log.warning("PR_SET_PDEATHSIG failed (errno %d)", ctypes.get_errno())
-        return
-    if str(os.getppid()) != want:  # the launcher died before the request was made
-        os.kill(os.getpid(), signal.SIGTERM)
-
-
-_PM_QOS_FDS: list[int] = []  # held open for the life of the process: closing ends the request
-
-
-def set_rt_priority(priority: int, who: str) -> bool:
-    """SCHED_FIFO at ``priority`` for the calling thread and the threads it creates later.
-
-    Returns whether it was set; 0 keeps the normal policy.
-    """
-    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= 99:
-        raise ValueError(
-            f"timing.rt_priority = {priority!r}: allowed values: 0 (normal scheduling) "
-            "or 1..99 (SCHED_FIFO at that priority)"
-        )
-    if priority == 0:
-        # A process started by a real-time parent (the launcher) inherits its policy.
-        if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
-            with contextlib.suppress(OSError):
-                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        return False
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError) as exc:
-        log.info("%s: timing.rt_priority not applied (%s)", who, getattr(exc, "strerror", exc))
-        return False
-    return True
-
-
-@contextlib.contextmanager
-def rt_scheduling(priority: int, who: str):
-    """The calling thread (and what it starts) at ``priority`` inside; its policy after."""
-    before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
-    set_rt_priority(priority, who)
-    try:
-        yield
-    finally:
-        with contextlib.suppress(OSError):
-            os.sched_setscheduler(0, before[0], os.sched_param(before[1]))
-
-
-def hold_cpu_dma_latency(us: int, who: str, path: str = "/dev/cpu_dma_latency") -> bool:
-    """Ask the kernel for at most ``us`` microseconds of CPU wake-up latency (PM QoS).
-
-    The request lasts while the file stays open, so it ends with the process however it
-    ends. Returns whether it was made; -1 makes none.
-    """
-    if us == -1:
-        return False
-    if us < 0:
-        raise ValueError(f"timing.cpu_dma_latency_us = {us}: allowed values: -1 or >= 0")
-    try:
-        fd = os.open(path, os.O_WRONLY | os.O_CLOEXEC)
-    except OSError as exc:
-        log.info("%s: timing.cpu_dma_latency_us not applied (%s: %s)", who, path, exc.strerror)
-        return False
-    os.write(fd, struct.pack("<i", us))
-    _PM_QOS_FDS.append(fd)
-    return True
+        return run_process([Member(cls, cfg_cls, list(sys.argv[1:] if argv is None else argv))])
 
 
 def service_argparser(service: str) -> argparse.ArgumentParser:

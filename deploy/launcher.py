@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from deploy import placement as placement_mod
 from deploy import settings as settings_mod
 from deploy.compose import ServiceSpec, load_compose
 from deploy.settings import SettingsError
@@ -36,8 +37,9 @@ STACK_FILE = ROOT / "runs" / ".stack.json"
 CLOCK_SOURCES = ("sim", "pilot")
 # Stop order: the human side and the controllers first, the recorder after them so it
 # keeps the last events, the router last.
+DEFAULT_PLACEMENT = "sides"  # docs/architecture.md, "Placements"
 STOP_WAVES = (
-    ("pilot", "hmi_gateway", "reference", "controller", "sim"),
+    ("pilot", "hmi_gateway", "reference", "controller", "sim", "hmi_side", "robot_side"),
     ("recorder",),
     ("router",),
 )
@@ -92,7 +94,7 @@ class Stack:
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
         env.setdefault("PYTHONUNBUFFERED", "1")
         if self.bound_to_launcher:
-            from common.node import PARENT_PID_ENV
+            from common.process import PARENT_PID_ENV
 
             env[PARENT_PID_ENV] = str(os.getpid())
         popen = subprocess.Popen(
@@ -209,9 +211,15 @@ def compose_env(launcher: Mapping[str, str], base: Mapping[str, str] | None = No
 class Plan:
     """What a launch will run: the services' commands and the configs they will build."""
 
-    specs: list[ServiceSpec]
-    configs: dict[str, Any]
+    specs: list[ServiceSpec]  # the processes to start (deploy/placement.py)
+    configs: dict[str, Any]  # service -> the config it builds
     settings: list[tuple[str, str]]
+    placement: str = "split"
+
+    @property
+    def services(self) -> set[str]:
+        """Every service of the stack (each shows a liveliness token), whatever process."""
+        return set(self.configs)
 
     @property
     def robot(self) -> str:
@@ -223,16 +231,21 @@ def plan_stack(
     profiles: set[str],
     sets: Sequence[str] = (),
     config_file: str | Path | None = None,
+    placement: str = "split",
 ) -> Plan:
     """compose.yaml with the settings applied, every service's config resolved by the one
-    loader from the arguments and environment it will get. SettingsError before anything
-    has started when a setting cannot be used."""
+    loader from the arguments and environment it will get, the services placed in
+    processes. SettingsError before anything has started when a setting cannot be used."""
+    try:
+        placement_mod.check(placement)
+    except placement_mod.PlacementError as exc:
+        raise SettingsError(str(exc)) from exc
     settings = settings_mod.collect(sets, config_file)
     specs = load_compose(env, profiles=profiles)
     overrides = settings_mod.per_service(settings, [s.name for s in specs])
     specs = settings_mod.apply(specs, overrides)
     configs = settings_mod.resolve_all(specs)
-    return Plan(specs, configs, settings)
+    return Plan(placement_mod.place(specs, placement), configs, settings, placement)
 
 
 def git_commit(root: Path = ROOT) -> str | None:
@@ -280,6 +293,7 @@ def write_run_record(
         "seeds": {name: cfg.seed for name, cfg in plan.configs.items()},
         "command": list(sys.argv if command is None else command),
         "settings": [f"{svc}.{ov}" for svc, ov in plan.settings],
+        "placement": plan.placement,
         "services": {s.name: list(s.argv) for s in plan.specs},
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
@@ -301,6 +315,13 @@ def add_settings_arguments(p: argparse.ArgumentParser) -> None:
         dest="config_file",
         metavar="FILE.toml",
         help="settings file: one table per service, e.g. [hmi_gateway.codec] name = 'tello-hmi'",
+    )
+    p.add_argument(
+        "--placement",
+        default=DEFAULT_PLACEMENT,
+        choices=sorted(placement_mod.PLACEMENTS),
+        help="which services share a process (deploy/placement.py): split = one each, "
+        f"sides = the robot side and the HMI side each in one (default {DEFAULT_PLACEMENT})",
     )
 
 
@@ -365,6 +386,7 @@ def run_stack(
     command: Sequence[str] | None = None,
     header: str | None = None,
     engage_at_s: float | None = 0.0,
+    placement: str = DEFAULT_PLACEMENT,
 ) -> RunResult:
     """Run one scenario with the whole distributed stack; returns what happened.
 
@@ -378,7 +400,8 @@ def run_stack(
     """
     from common.config import ServiceConfig, ZenohConfig
     from common.messages import Event, Health, RobotState
-    from common.node import LivelinessWatch, Node, control, rt_scheduling
+    from common.node import LivelinessWatch, Node, control
+    from common.process import rt_scheduling
 
     router_port = free_port()
     hmi_port = free_port(socket.SOCK_DGRAM)
@@ -396,7 +419,7 @@ def run_stack(
             **(extra_env or {}),
         }
     )
-    plan = plan_stack(env, {"pilot"}, sets, config_file)  # SettingsError: nothing started
+    plan = plan_stack(env, {"pilot"}, sets, config_file, placement)  # SettingsError: nothing
     specs = plan.specs
     out.mkdir(parents=True, exist_ok=True)
     write_run_record(out, plan, mode, command, scenario=scenario, kind="run")
@@ -428,7 +451,7 @@ def run_stack(
         services = [s for s in specs if s.name != "router"]
         for spec in services:
             stack.start(spec)
-        wait_for_liveliness(stack, watch, {s.name for s in services}, start_timeout, stop)
+        wait_for_liveliness(stack, watch, plan.services, start_timeout, stop)
         time.sleep(1.0)  # peer-to-peer links form after liveliness (gossip): let them settle
         # The operator's engage, sent before the clocks start: the reference couples the
         # pilot at its first safe moment (in lockstep that is the same tick every run).
@@ -551,6 +574,7 @@ def run_main(args: argparse.Namespace) -> int:
             config_file=args.config_file,
             header=f"telelocomotion run: scenario {args.scenario}, {args.mode}, writing {out}/",
             engage_at_s=None if args.no_engage else args.engage_at,
+            placement=args.placement,
         )
     except SettingsError as exc:
         print(f"telelocomotion run: {exc}", file=sys.stderr)
@@ -618,7 +642,9 @@ def up_main(args: argparse.Namespace) -> int:
         }
     )
     try:
-        plan = plan_stack(env, {"pilot"} if args.pilot else set(), args.sets, args.config_file)
+        plan = plan_stack(
+            env, {"pilot"} if args.pilot else set(), args.sets, args.config_file, args.placement
+        )
     except SettingsError as exc:
         print(f"telelocomotion up: {exc}", file=sys.stderr)
         return 2
@@ -651,7 +677,7 @@ def up_main(args: argparse.Namespace) -> int:
         services = [s for s in plan.specs if s.name != "router"]
         for spec in services:
             stack.start(spec)
-        wanted = {s.name for s in services}
+        wanted = plan.services
         wait_for_liveliness(stack, watch, wanted, args.start_timeout, stop)
         # A service that fails right after declaring its token: give it a moment to show.
         settle = time.monotonic() + 1.0

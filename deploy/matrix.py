@@ -40,6 +40,7 @@ class Task:
     max_s: float | None = None  # cap on simulated time (None: the scenario's own)
     stand_after_s: float = 0.5
     out: str = ""  # run folder (realtime)
+    placement: str = "sides"  # realtime: which services share a process (deploy/placement.py)
 
 
 # ----------------------------------------------------------------------------------------
@@ -136,7 +137,9 @@ def run_realtime(task: Task) -> dict[str, Any]:
     sets = [f"{svc}.{o}" for svc, ovs in draw.overrides().items() for o in ovs]
     out = Path(task.out or "runs/matrix") / f"{Path(task.scenario).stem}-pilot{task.seed}"
     t0 = time.perf_counter()
-    res = run_stack(task.scenario, "realtime", out, progress=False, sets=sets)
+    res = run_stack(
+        task.scenario, "realtime", out, progress=False, sets=sets, placement=task.placement
+    )
     wall = time.perf_counter() - t0
     m = write_report(
         out,
@@ -211,6 +214,7 @@ def run_matrix(
     stand_after_s: float = 0.5,
     out: Path | None = None,
     progress: Callable[[dict[str, Any], int, int], None] | None = None,
+    placement: str = "sides",
 ) -> list[dict[str, Any]]:
     """Every pilot (seeds 0..pilots-1) x every scenario; rows sorted by seed, then scenario."""
     if mode not in RUNNERS:
@@ -223,7 +227,7 @@ def run_matrix(
         load_scenario(name)  # a bad name fails before any run (ConfigError)
     order = {name: i for i, name in enumerate(scenarios)}
     tasks = [
-        Task(seed, name, mode, max_s, stand_after_s, str(out or ""))
+        Task(seed, name, mode, max_s, stand_after_s, str(out or ""), placement)
         for seed in range(pilots)
         for name in scenarios
     ]
@@ -355,6 +359,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stand-after", type=float, default=0.5, help="run on after the end [s]")
     p.add_argument("--out", default="runs/matrix", help="folder for matrix.json / matrix.md")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    from deploy.launcher import DEFAULT_PLACEMENT
+    from deploy.placement import PLACEMENTS
+
+    p.add_argument(
+        "--placement",
+        default=DEFAULT_PLACEMENT,
+        choices=sorted(PLACEMENTS),
+        help=f"realtime: which services share a process (default {DEFAULT_PLACEMENT})",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -387,6 +400,7 @@ def main(args: argparse.Namespace) -> int:
             args.stand_after,
             out,
             progress,
+            args.placement,
         )
     except NotImplementedError as exc:
         print(exc, file=sys.stderr)
@@ -399,6 +413,7 @@ def main(args: argparse.Namespace) -> int:
         "pilots": args.pilots,
         "scenarios": scenarios,
         "jobs": args.jobs,
+        "placement": args.placement if args.mode == "realtime" else "one process",
         "max_s": args.max_s,
         "stand_after_s": args.stand_after,
         "wall_s": time.monotonic() - t0,

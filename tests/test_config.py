@@ -89,7 +89,7 @@ def test_keys_from_one_namespace() -> None:
 
 
 def test_cpus_from_the_command_line_and_pinning() -> None:
-    from common.node import pin_cpus
+    from common.process import pin_cpus
 
     cfg = load(ServiceConfig, overrides=["timing.cpus=[0]"], env={})
     assert cfg.timing.cpus == [0]
@@ -106,7 +106,7 @@ def test_cpus_from_the_command_line_and_pinning() -> None:
 def test_cpu_dma_latency_request(tmp_path) -> None:
     import struct
 
-    from common import node
+    from common import process as node
 
     cfg = load(ServiceConfig, overrides=["timing.cpu_dma_latency_us=-1"], env={})
     assert cfg.timing.cpu_dma_latency_us == -1

@@ -512,7 +512,7 @@ def test_rt_priority_puts_every_thread_of_a_service_on_sched_fifo(
 
 @pytest.mark.parametrize("value", ["100", "-1"])
 def test_bad_rt_priority_is_a_config_error(router_endpoint, value: str) -> None:
-    from common.node import set_rt_priority
+    from common.process import set_rt_priority
 
     with pytest.raises(ValueError, match=r"timing\.rt_priority .*allowed values: 0 .* 1\.\.99"):
         set_rt_priority(int(value), "test")
@@ -522,7 +522,7 @@ def test_bad_rt_priority_is_a_config_error(router_endpoint, value: str) -> None:
 
 
 def test_rt_scheduling_is_restored_and_zero_resets_an_inherited_policy() -> None:
-    from common.node import rt_scheduling, set_rt_priority
+    from common.process import rt_scheduling, set_rt_priority
 
     if not _may_use_sched_fifo():
         pytest.skip("SCHED_FIFO not permitted here (no CAP_SYS_NICE / RLIMIT_RTPRIO)")
@@ -537,7 +537,7 @@ def test_rt_scheduling_is_restored_and_zero_resets_an_inherited_policy() -> None
 
 def test_subprocess_node_with_a_wedged_loop_still_exits(make_cfg, router_endpoint) -> None:
     """A loop stuck where `stopping` cannot reach it must not hold the process forever."""
-    from common.node import LOOP_JOIN_S
+    from common.process import LOOP_JOIN_S
 
     with _watched_echo(make_cfg, router_endpoint) as (proc, watch):
         client = Plain("client", make_cfg(ServiceConfig))

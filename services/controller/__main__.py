@@ -7,5 +7,12 @@ import sys
 from services.controller.config import ControllerConfig
 from services.controller.node import ControllerNode
 
+NODE, CONFIG = ControllerNode, ControllerConfig  # what deploy/group.py runs
+
+
+def main(argv: list[str] | None = None) -> int:
+    return NODE.main(CONFIG, argv)
+
+
 if __name__ == "__main__":
-    sys.exit(ControllerNode.main(ControllerConfig))
+    sys.exit(main())

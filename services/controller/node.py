@@ -22,9 +22,9 @@ from services.controller.core import ControllerCore
 class ControllerNode(Node):
     SERVICE = "controller"
 
-    def __init__(self, cfg: ControllerConfig, session: Any = None) -> None:
+    def __init__(self, cfg: ControllerConfig, session: Any = None, bus=None) -> None:
         self.core = ControllerCore(cfg)  # model and QP built before any Zenoh
-        super().__init__(self.SERVICE, cfg, session=session)
+        super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.cfg: ControllerConfig = cfg
         self.cmd_pub = self.publisher(self.keys.motor_command, qos="control")
         # ControllerStatus at 1 kHz only while someone subscribes; its recording copy always.

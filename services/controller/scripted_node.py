@@ -48,8 +48,8 @@ class ScriptedRefConfig(ServiceConfig):
 class ScriptedReferenceNode(Node):
     SERVICE = "reference"  # it plays the reference service's part (same keys, same health)
 
-    def __init__(self, cfg: ScriptedRefConfig, session: Any = None) -> None:
-        super().__init__(self.SERVICE, cfg, session=session)
+    def __init__(self, cfg: ScriptedRefConfig, session: Any = None, bus=None) -> None:
+        super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.cfg: ScriptedRefConfig = cfg
         self.ref_pub = self.publisher(self.keys.reference, qos="control")
         if self.lockstep:

@@ -25,8 +25,8 @@ _MAX_DATAGRAM = 2048  # larger than any valid packet; a longer one is truncated 
 class HmiGatewayNode(Node):
     SERVICE = "hmi_gateway"
 
-    def __init__(self, cfg: HmiGatewayConfig, session=None) -> None:
-        super().__init__(self.SERVICE, cfg, session=session)
+    def __init__(self, cfg: HmiGatewayConfig, session=None, bus=None) -> None:
+        super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.gcfg = cfg
         self.core = GatewayCore(cfg)
         self.human_pub = self.publisher(self.keys.human_state, qos="control")

@@ -55,9 +55,9 @@ def make_core(cfg: PilotConfig) -> PilotCore:
 class PilotNode(Node):
     SERVICE = "pilot"
 
-    def __init__(self, cfg: PilotConfig, session=None) -> None:
+    def __init__(self, cfg: PilotConfig, session=None, bus=None) -> None:
         self.core = make_core(cfg)  # before the session: a bad scenario fails fast
-        super().__init__(self.SERVICE, cfg, session=session)
+        super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.pcfg = cfg
         self.codec = Codec(cfg.codec.name, cfg.codec.checksum)
         self.gateway = (cfg.udp.gateway_host, cfg.udp.gateway_port)

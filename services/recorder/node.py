@@ -42,8 +42,8 @@ class _FlushingFile:
 class RecorderNode(Node):
     SERVICE = "recorder"
 
-    def __init__(self, cfg: RecorderConfig, session=None) -> None:
-        super().__init__(self.SERVICE, cfg, session=session)
+    def __init__(self, cfg: RecorderConfig, session=None, bus=None) -> None:
+        super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         rc = cfg.recorder
         self.path = Path(rc.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)

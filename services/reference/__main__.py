@@ -7,9 +7,11 @@ import sys
 from services.reference.config import ReferenceConfig
 from services.reference.node import ReferenceNode
 
+NODE, CONFIG = ReferenceNode, ReferenceConfig  # what deploy/group.py runs
+
 
 def main(argv: list[str] | None = None) -> int:
-    return ReferenceNode.main(ReferenceConfig, argv)
+    return NODE.main(CONFIG, argv)
 
 
 if __name__ == "__main__":

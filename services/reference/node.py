@@ -44,9 +44,9 @@ log = logging.getLogger(__name__)
 class ReferenceNode(Node):
     SERVICE = "reference"
 
-    def __init__(self, cfg: ReferenceConfig, session: Any = None) -> None:
+    def __init__(self, cfg: ReferenceConfig, session: Any = None, bus=None) -> None:
         self.core = ReferenceCore(cfg)  # bad config fails before any Zenoh
-        super().__init__(self.SERVICE, cfg, session=session)
+        super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.cfg: ReferenceConfig = cfg
         self.ref_pub = self.publisher(self.keys.reference, qos="control")
         self.haptic_pub = self.publisher(self.keys.haptic, qos="control")

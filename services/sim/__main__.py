@@ -10,8 +10,10 @@ import sys
 from services.sim.config import SimConfig
 from services.sim.node import SimNode
 
+NODE, CONFIG = SimNode, SimConfig  # what deploy/group.py runs
 
-def _translate_ticks(argv: list[str]) -> list[str]:
+
+def translate_argv(argv: list[str]) -> list[str]:
     out: list[str] = []
     i = 0
     while i < len(argv):
@@ -29,7 +31,7 @@ def _translate_ticks(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return SimNode.main(SimConfig, _translate_ticks(list(sys.argv[1:] if argv is None else argv)))
+    return NODE.main(CONFIG, translate_argv(list(sys.argv[1:] if argv is None else argv)))
 
 
 if __name__ == "__main__":

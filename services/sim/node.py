@@ -31,9 +31,9 @@ from services.sim.core import SimCore
 class SimNode(Node):
     SERVICE = "sim"
 
-    def __init__(self, cfg: SimConfig, session: Any = None) -> None:
+    def __init__(self, cfg: SimConfig, session: Any = None, bus=None) -> None:
         self.core = SimCore(cfg)  # before the base: a bad keyframe fails before any Zenoh
-        super().__init__(self.SERVICE, cfg, session=session)
+        super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.cfg: SimConfig = cfg
         self.state_pub = self.publisher(self.keys.robot_state, qos="control")
         if self.lockstep:
