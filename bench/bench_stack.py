@@ -14,12 +14,12 @@ import numpy as np
 
 from bench import Row
 from common.recording import load_by_kind
-from deploy.launcher import run_stack
+from deploy.launcher import DEFAULT_PLACEMENT, run_stack
 from deploy.report import write_report
 
 
-def _run(scenario: str, mode: str, out: Path) -> dict:
-    result = run_stack(scenario, mode, out, progress=False, timeout=600)
+def _run(scenario: str, mode: str, out: Path, placement: str = DEFAULT_PLACEMENT) -> dict:
+    result = run_stack(scenario, mode, out, progress=False, timeout=600, placement=placement)
     return write_report(out, scenario=scenario, mode=mode, wall_time_s=result.wall_time_s,
                         exit_codes=result.exit_codes, reason=result.reason)  # fmt: skip
 
@@ -92,21 +92,25 @@ def run() -> list[Row]:
             del os.environ["TELE_RECORD__EVERY"]
         # This VM's speed drifts by +-20 % within minutes (a fixed CPU-bound loop does too),
         # so one run says little: several, each with the host's speed measured just before.
-        runs = []
+        # Placements alternate run by run, so that a slow stretch of the host hits both.
+        by_placement: dict[str, list] = {p: [] for p in (DEFAULT_PLACEMENT, "split")}
         for i in range(RTF_RUNS):
-            host_ms = _host_speed_ms()
-            out = Path(tmp) / f"lockstep{i}"
-            m = _run("step-in-place", "lockstep", out)
-            runs.append((m["rtf"], host_ms, m))
-        rtfs = [r for r, _, _ in runs]
-        rows.append({
-            "name": "full stack lockstep real-time factor (step-in-place)",
-            "p50": float(np.median(rtfs)), "p99": min(rtfs), "unit": "x", "n": len(rtfs),
-            "target": ">= 1.0",
-            "note": "median of runs; p99 column = the lowest run. Runs (rtf @ host loop ms): "
-            + ", ".join(f"{r:.2f} @ {h:.0f}" for r, h, _ in runs)
-            + f"; each {runs[0][2]['sim_time_s']:.1f} s sim",
-        })  # fmt: skip
+            for placement, runs in by_placement.items():
+                host_ms = _host_speed_ms()
+                out = Path(tmp) / f"lockstep-{placement}{i}"
+                m = _run("step-in-place", "lockstep", out, placement)
+                runs.append((m["rtf"], host_ms, m))
+        for placement, runs in by_placement.items():
+            rtfs = [r for r, _, _ in runs]
+            rows.append({
+                "name": f"full stack lockstep real-time factor (step-in-place, {placement})",
+                "p50": float(np.median(rtfs)), "p99": min(rtfs), "unit": "x", "n": len(rtfs),
+                "target": ">= 1.0",
+                "note": "median of runs; p99 column = the lowest run. Runs (rtf @ host loop "
+                "ms): " + ", ".join(f"{r:.2f} @ {h:.0f}" for r, h, _ in runs)
+                + f"; each {runs[0][2]['sim_time_s']:.1f} s sim",
+            })  # fmt: skip
+        runs = by_placement[DEFAULT_PLACEMENT]
         m = sorted(runs, key=lambda r: r[0])[len(runs) // 2][2]  # the median run's metrics
         if m.get("controller_tick_ms"):
             rows.append({"name": "controller tick inside the full stack",
@@ -124,7 +128,7 @@ def _realtime(tmp: Path) -> list[Row]:
     m = _run("velocity-tracking", "realtime", out)
     share = m.get("sim_ticks_missed_share") or 0.0
     rows.append({
-        "name": "realtime: share of sim 1 ms ticks missed while walking (velocity-tracking)",
+        "name": f"realtime: share of sim 1 ms periods missed while walking ({DEFAULT_PLACEMENT})",
         "p50": 100.0 * share, "p99": 100.0 * share, "unit": "%",
         "n": int(m["sim_time_s"] * 1000), "target": "< 1 %",
         "note": f"walked {m['distance_x_m']:.2f} m; fell={m['fell']}; rtf {m['rtf']:.2f}",

@@ -24,6 +24,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "report": ("deploy.report", "(re)write the report of a run folder"),
     "video": ("deploy.video", "render a video of a recorded run"),
     "matrix": ("deploy.matrix", "seeded pilots x scenarios, one-process lockstep runs, a table"),
+    "group": ("deploy.group", "run several services in one process (a placement)"),
 }
 
 

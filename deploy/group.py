@@ -1,7 +1,9 @@
-"""Several services in one process: ``python -m deploy.group --member ARGS --member ARGS``.
+"""Several services in one process: ``telelocomotion group --member ARGS --member ARGS``
+(or ``python -m deploy.group``).
 
-Each ``ARGS`` is what follows ``python`` in that service's own command, as one string:
-``-m services.sim --mode realtime --connect tcp/127.0.0.1:7447 --set timing.cpus=[0]``.
+Each ``ARGS`` is one string: the service's name and its own arguments, as after
+``telelocomotion service`` (``sim --mode realtime --set timing.cpus=[0]``), or what follows
+``python`` in its command (``-m services.sim --mode realtime ...``, as the launcher writes).
 The members share one Zenoh session and talk through the process's LocalBus
 (common/local_bus.py); each keeps its own token, queryable and config. The placements that
 use this (``telelocomotion run --placement sides``) are in deploy/placement.py.
@@ -13,7 +15,6 @@ import argparse
 import importlib
 import shlex
 import sys
-from collections.abc import Sequence
 
 from common.process import Member, run_process
 
@@ -23,10 +24,12 @@ class GroupError(ValueError):
 
 
 def member_of(args: str) -> Member:
-    """The Member a ``-m services.NAME ...`` command string names."""
+    """The Member a ``NAME ARGS...`` or ``-m services.NAME ARGS...`` string names."""
     argv = shlex.split(args)
-    if len(argv) < 2 or argv[0] != "-m" or not argv[1].startswith("services."):
-        raise GroupError(f"member {args!r}: expected '-m services.NAME [ARGS...]'")
+    if argv and argv[0] != "-m":
+        argv = ["-m", f"services.{argv[0]}", *argv[1:]]
+    if len(argv) < 2 or not argv[1].startswith("services."):
+        raise GroupError(f"member {args!r}: expected 'NAME [ARGS...]' of a service")
     module = argv[1]
     try:
         entry = importlib.import_module(f"{module}.__main__")
@@ -39,10 +42,17 @@ def member_of(args: str) -> Member:
     return Member(entry.NODE, entry.CONFIG, rest)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m deploy.group", description=__doc__)
-    parser.add_argument("--member", action="append", required=True, metavar="ARGS")
-    args = parser.parse_args(argv)
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--member",
+        action="append",
+        required=True,
+        metavar="'NAME ARGS'",
+        help="a service and its arguments, e.g. 'sim --mode realtime' (repeat per service)",
+    )
+
+
+def main(args: argparse.Namespace) -> int:
     try:
         members = [member_of(m) for m in args.member]
     except GroupError as exc:
@@ -56,4 +66,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    parser = argparse.ArgumentParser(prog="python -m deploy.group", description=__doc__)
+    add_arguments(parser)
+    sys.exit(main(parser.parse_args()))

@@ -75,11 +75,13 @@ def test_an_unknown_placement_is_a_settings_error_naming_the_allowed() -> None:
 
 
 def test_group_refuses_a_member_that_is_not_a_service(capsys) -> None:
-    from deploy.group import main
+    from deploy.cli import main
 
-    assert main(["--member", "-m deploy.router"]) == 2
-    assert "expected '-m services.NAME" in capsys.readouterr().err
-    assert main(["--member", "-m services.sim", "--member", "-m services.sim"]) == 2
+    assert main(["group", "--member", "-m deploy.router"]) == 2
+    assert "expected 'NAME [ARGS...]' of a service" in capsys.readouterr().err
+    assert main(["group", "--member", "nosuch --mode realtime"]) == 2
+    assert "no service 'services.nosuch'" in capsys.readouterr().err
+    assert main(["group", "--member", "sim", "--member", "-m services.sim"]) == 2
     assert "a service twice" in capsys.readouterr().err
 
 

@@ -8,7 +8,6 @@ judges the run by its metrics.json (deploy/report.py), the figures a lab would r
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import subprocess
@@ -22,20 +21,17 @@ from common.config import ServiceConfig, ZenohConfig
 from common.node import Node, alive_services, control
 from common.recording import load_by_kind
 from deploy.compose import load_compose
-from deploy.launcher import Stack, free_port, wait_tcp
+from deploy.launcher import DEFAULT_PLACEMENT, Stack, free_port, wait_tcp
+from deploy.placement import place
 from deploy.report import write_report
+from deploy.settings import apply as apply_settings
 
 # Realtime on a shared 2-core VM: one rerun of a failed run (both are in the log); the
 # figures a lab reads come from `make bench` and docs/results.md, not from these asserts.
-# Every run here is host-bound on 2 cores (docs/results.md, "Realtime"): in the session's
-# last pass backward, pilot-first and the two-host walk fell after reruns, having passed an
-# hour before. Not a CI gate until the stack has the CPU margin (issue 14 open).
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.timeout(600),
-    pytest.mark.flaky(reruns=1),
-    pytest.mark.xfail(reason="realtime on 2 cores depends on the host's speed", strict=False),
-]
+# With every service in its own process these were host-bound (both CPUs ~90 % busy, the
+# sim missing 1-5 % of its periods); the default placement ("sides", docs/architecture.md)
+# leaves the margin, so they are a CI gate again.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600), pytest.mark.flaky(reruns=1)]
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -84,17 +80,20 @@ def test_realtime_no_fall(tmp_path, scenario) -> None:
 
 
 # -- starts in any order, as on two machines --------------------------------------------------
-ROBOT_SIDE = ("recorder", "sim", "controller", "reference")
-HUMAN_SIDE = ("hmi_gateway", "pilot")
+# as placed by the default placement (deploy/placement.py "sides"): the reference shares the
+# gateway's process, so it comes up with the HMI
+ROBOT_SIDE = ("recorder", "sim", "controller")
+HUMAN_SIDE = ("reference", "hmi_gateway", "pilot")
 
 
 def run_in_order(
     out: Path, first: tuple[str, ...], then: tuple[str, ...], gap_s: float, scenario: str,
     engage_after_s: float, run_s: float, sets: tuple[str, ...] = (),
 ) -> tuple[dict, list[dict]]:  # fmt: skip
-    """Start the router, then the services of ``first``, ``gap_s`` later those of ``then``
-    (no start gate: each runs the moment it is up), engage ``engage_after_s`` after the
-    last one, let it run ``run_s``, stop; returns the run's metrics and its events."""
+    """Start the router, then the processes of the services of ``first`` (as the default
+    placement groups them), ``gap_s`` later those of ``then`` (no start gate: each runs
+    the moment it is up), engage ``engage_after_s`` after the last one, let it run
+    ``run_s``, stop; returns the run's metrics and its events."""
     port = free_port()
     router = f"tcp/127.0.0.1:{port}"
     env = {
@@ -106,21 +105,27 @@ def run_in_order(
         "TL_MODE": "realtime",
         "TL_WAIT_FOR_START": "false",
     }
-    specs = {s.name: s for s in load_compose(env, profiles={"pilot"})}
-    extra: dict[str, list[str]] = {}
+    overrides: dict[str, list[str]] = {}
     for item in sets:
         svc, kv = item.split(".", 1)
-        extra.setdefault(svc, []).extend(["--set", kv])
+        overrides.setdefault(svc, []).append(kv)
+    specs = apply_settings(load_compose(env, profiles={"pilot"}), overrides)
+    processes = place(specs, DEFAULT_PLACEMENT)
+    process_of = {
+        name: next(
+            p for p in processes if p.name == name or f"services.{name}" in " ".join(p.argv).split()
+        )
+        for name in (*first, *then)
+    }
     stack = Stack(env, out / "logs")
     node = None
     try:
-        stack.start(specs["router"])
+        stack.start(next(p for p in processes if p.name == "router"))
         assert wait_tcp("127.0.0.1", port, 15.0)
         for group in (first, then):
             for name in group:
-                spec = specs[name]
-                argv = (*spec.argv, *extra.get(name, ()))
-                stack.start(dataclasses.replace(spec, argv=argv))
+                if process_of[name].name not in stack.procs:
+                    stack.start(process_of[name])
             time.sleep(gap_s if group is first else 0.0)
         node = Node("operator", ServiceConfig(zenoh=ZenohConfig(connect=[router])))
         end = time.monotonic() + 60.0  # every service up (the pilot's scenario then runs)

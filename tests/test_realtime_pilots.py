@@ -11,9 +11,6 @@ from deploy.matrix import run_matrix
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900), pytest.mark.flaky(reruns=1)]
 
 
-@pytest.mark.xfail(
-    reason="realtime on 2 cores depends on the host's speed (docs/results.md)", strict=False
-)
 def test_three_drawn_pilots_walk_velocity_tracking_in_realtime(tmp_path) -> None:
     rows = run_matrix(3, ["velocity-tracking"], mode="realtime", out=tmp_path)
     assert [r["seed"] for r in rows] == [0, 1, 2]

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import shlex
 import shutil
 import signal
 import subprocess
@@ -46,7 +47,6 @@ pytestmark = [
     pytest.mark.slow,
     # realtime on a shared 2-core VM: one rerun of a failed run (docs/results.md)
     pytest.mark.flaky(reruns=1),
-    pytest.mark.xfail(reason="realtime on 2 cores depends on the host's speed", strict=False),
     pytest.mark.skipif(_why_not is not None, reason=f"two-host test: {_why_not}"),
 ]
 
@@ -194,17 +194,25 @@ def test_two_hosts_stand_engage_walk(two_hosts, tmp_path) -> None:
         # runs; at the normal policy it fell in 2 runs of 4, both under a load average of 6-7
         # from other work on the machine).
         robot_cpu = human_cpu = "timing.rt_priority=0"
-        per_service = {
-            "recorder": [f'recorder.path="{run / "session.mcap"}"', human_cpu],
-            "sim": ["timing.wait_for_start=true", robot_cpu],
-            "controller": [robot_cpu],
-            "reference": [human_cpu],
-        }
-        for name, sets in per_service.items():
-            args = ["service", name, "--config", SIM_TOML, *rt, "--set", connect]
+
+        def service_args(name: str, sets: list[str]) -> list[str]:
+            args = [name, "--config", SIM_TOML, *rt, "--set", connect]
             for s in sets:
                 args += ["--set", s]
-            _wait_alive(sim, router, name, sim.start(name, *args))
+            return args
+
+        rec = ["service", *service_args("recorder", [f'recorder.path="{run / "session.mcap"}"',
+                                                     human_cpu])]  # fmt: skip
+        _wait_alive(sim, router, "recorder", sim.start("recorder", *rec))
+        # sim and controller: one process (`telelocomotion group`, the README's command)
+        members = [service_args("sim", ["timing.wait_for_start=true", robot_cpu]),
+                   service_args("controller", [robot_cpu])]  # fmt: skip
+        group = ["group", *[a for m in members for a in ("--member", shlex.join(m))]]
+        robot = sim.start("robot_side", *group)
+        _wait_alive(sim, router, "sim", robot)
+        _wait_alive(sim, router, "controller", robot)
+        ref = ["service", *service_args("reference", [human_cpu])]
+        _wait_alive(sim, router, "reference", sim.start("reference", *ref))
         # the robot's clock starts once its controller listens (README: `ctl sim start`)
         reply = _ctl(sim, router, "sim", "start")
         assert reply.get("ok"), reply
@@ -262,8 +270,8 @@ def test_two_hosts_stand_engage_walk(two_hosts, tmp_path) -> None:
         assert engagement == 0, f"reference engagement {engagement} after disengage (0 = standby)"
         timings["standby_after_disengage_s"] = time.monotonic() - t_dis
         # -- stop, in the README's reverse order --------------------------------------------
-        order = [(hmi, "pilot"), (hmi, "hmi_gateway"), (sim, "reference"), (sim, "controller"),
-                 (sim, "sim"), (sim, "recorder"), (sim, "router")]  # fmt: skip
+        order = [(hmi, "pilot"), (hmi, "hmi_gateway"), (sim, "reference"), (sim, "robot_side"),
+                 (sim, "recorder"), (sim, "router")]  # fmt: skip
         codes = {}
         for host, name in order:
             proc = host.procs[name]
