@@ -168,6 +168,22 @@ def test_command_limits_may_only_lower_the_saturation() -> None:
     np.testing.assert_allclose(out.force, [50.0, 80.0])
 
 
+def test_a_lowered_limit_is_never_exceeded_not_even_while_slewing_down() -> None:
+    f = HapticSafetyFilter(LIM)
+    t, out = _steady(f, [100.0, -70.0], 0.0, 0.3)
+    np.testing.assert_allclose(out.force, [100.0, -70.0])
+    for _ in range(200):  # the command now says at most 50 / 30 N
+        t += 0.001
+        out = f.step(t, np.array([100.0, -70.0]), t, t, command_limits=[50.0, 30.0])
+        assert abs(out.force[0]) <= 50.0 and abs(out.force[1]) <= 30.0, out
+    np.testing.assert_allclose(out.force, [50.0, -30.0])
+    for _ in range(100):  # the limit is raised again: back up at the slew rate only
+        t += 0.001
+        prev = out.force.copy()
+        out = f.step(t, np.array([100.0, -70.0]), t, t)
+        assert (np.abs(out.force - prev) <= LIM.slew_rate * 0.001 + EPS).all()
+
+
 def test_config_refuses_a_slew_rate_too_slow_to_ramp_in_time() -> None:
     with pytest.raises(ConfigError, match="slew_rate"):
         load(HmiGatewayConfig, overrides=["haptic.slew_rate=500.0"], env={})

@@ -6,11 +6,15 @@ Pure: time is an input (lockstep: tick * dt; realtime: the monotonic clock). Per
    (120 N sagittal, 80 N frontal by default; a command may ask for lower limits);
 2. the target is zero while in *doubt*: the command or the robot state is older than
    ``stale_s`` (or never came), the command is not finite, e-stop, fault or shutdown;
-3. the output moves toward the target at most ``slew_rate`` N/s.
+3. the output moves toward the target at most ``slew_rate`` N/s;
+4. the output never exceeds the limits in force: a command that lowers a limit below the
+   output cuts the output to it at once (toward zero, the side a person strapped in is
+   safe on), the one change that is not slew-limited.
 
 Because the ramp to zero runs at the slew rate and the config requires
 ``slew_rate * ramp_s >= max limit``, the output is zero within ``ramp_s`` of the doubt
-starting, and never exceeds the limits nor the slew rate, whatever the input.
+starting, and never exceeds the limits in force, whatever the input; it never changes
+faster than the slew rate except for a lowered limit (4).
 """
 
 from __future__ import annotations
@@ -102,8 +106,8 @@ class HapticSafetyFilter:
         self._last_now = now if math.isfinite(now) else self._last_now
         step_max = self.slew_rate * dt
         out = self.out
-        out[0] = _slew(out[0], target_x, step_max, self._max_x)
-        out[1] = _slew(out[1], target_y, step_max, self._max_y)
+        out[0] = _slew(out[0], target_x, step_max, lim_x)
+        out[1] = _slew(out[1], target_y, step_max, lim_y)
         if lim_x == self._max_x and lim_y == self._max_y:
             limits = self._max_limits
         else:
@@ -111,11 +115,11 @@ class HapticSafetyFilter:
         return SafetyOutput(force=np.array(out), limits=limits, flags=flags, doubt=bool(flags))
 
 
-def _slew(out: float, target: float, step_max: float, hard_limit: float) -> float:
-    """One axis: toward the target by at most step_max, within the hard limit."""
+def _slew(out: float, target: float, step_max: float, limit: float) -> float:
+    """One axis: toward the target by at most step_max, never beyond the limit in force."""
     delta = min(max(target - out, -step_max), step_max)
     v = out + delta
-    # the hard limits are the configured ones (constant, so this never breaks the
-    # slew limit: the output was already inside them)
-    v = min(max(v, -hard_limit), hard_limit)
+    # the target is inside the limit, so this only bites when the limit was just lowered
+    # below the output: cut to it (less force), rather than exceed it while slewing
+    v = min(max(v, -limit), limit)
     return 0.0 if abs(v) < 1e-12 else v
