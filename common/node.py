@@ -555,6 +555,10 @@ class Node:
     """
 
     SERVICE: ClassVar[str] = "node"
+    # Whether the node obeys the pub/sub e-stop: an ``estop`` Event (active) on
+    # ``tele/{robot}/events`` from anyone but itself calls ``on_estop`` from the loop
+    # (docs/architecture.md, "E-stop"). Those that move the robot or the pilot set it.
+    OBEYS_ESTOP: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -584,6 +588,9 @@ class Node:
             self.keys.ctl(name), zenoh.handlers.FifoChannel(64)
         )
         self._token = self.session.liveliness().declare_token(self.keys.alive(name))
+        self._estop_in = (
+            self.fifo_input(self.keys.events, Event, capacity=256) if self.OBEYS_ESTOP else None
+        )
         self._loop_thread: threading.Thread | None = None
         self._service_thread = threading.Thread(
             target=self._service, name=f"{name}-service", daemon=True
@@ -694,8 +701,17 @@ class Node:
         self.set_state("faulted")
         self.event("fault", reason=reason, **payload)
 
+    def on_estop(self, event: Event) -> None:
+        """The pub/sub e-stop (``OBEYS_ESTOP``): go to the safe state. Must be idempotent."""
+
     def process_control(self) -> int:
-        """Answer queued control requests; call from the loop. Returns how many."""
+        """Answer queued control requests and obey e-stop events; call from the loop.
+        Returns how many requests."""
+        if self._estop_in is not None:
+            for ev in self._estop_in.drain():
+                if ev.kind == "estop" and ev.source != self.name and ev.payload.get("active", 1):
+                    self.count("estop_events")
+                    self.on_estop(ev)
         n = 0
         while (query := self._queryable.try_recv()) is not None:
             n += 1

@@ -21,6 +21,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "down": ("deploy.launcher", "stop a stack started with `up`"),
     "status": ("deploy.status", "a table of each service's Health"),
     "ctl": ("deploy.status", "send a control request to a service"),
+    "estop": ("deploy.status", "e-stop every service that moves the robot or the pilot"),
     "report": ("deploy.report", "(re)write the report of a run folder"),
     "video": ("deploy.video", "render a video of a recorded run"),
     "matrix": ("deploy.matrix", "seeded pilots x scenarios, one-process lockstep runs, a table"),

@@ -1,4 +1,5 @@
-"""`telelocomotion status` (a table of each service's Health) and `telelocomotion ctl`."""
+"""`telelocomotion status` (a table of each service's Health), `telelocomotion ctl`, and
+`telelocomotion estop` (the pub/sub e-stop every moving service obeys)."""
 
 from __future__ import annotations
 
@@ -87,6 +88,36 @@ def ctl_main(args: argparse.Namespace) -> int:
         reply = control(session, Keys(args.robot), args.service, args.op, **kwargs)
     print(json.dumps(reply, indent=2, default=str))
     return 0 if reply.get("ok") else 1
+
+
+def add_estop_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--router", default="tcp/127.0.0.1:7447")
+    p.add_argument("--robot", default=ServiceConfig().robot)
+    p.add_argument("--reason", default="operator")
+
+
+ESTOP_REPEATS = 5  # the Event goes out this many times, 20 ms apart (it is idempotent)
+
+
+def estop_main(args: argparse.Namespace) -> int:
+    """Publish an active ``estop`` Event on ``tele/{robot}/events``: the gateway ramps the
+    haptic force to zero, the sim damps the joints, the controller faults to its safe
+    command (docs/architecture.md, "E-stop"). No route or reply to wait for; clear with
+    each service's ctl (`clear_estop` on sim and gateway, `reset` on the controller)."""
+    from common.messages import Event
+    from common.node import declare_publisher
+
+    keys = Keys(args.robot)
+    with _session(args.router) as session:
+        pub = declare_publisher(session, keys.events, qos="event")
+        time.sleep(0.3)  # the session learns its subscribers' routes (as ctl must)
+        for _ in range(ESTOP_REPEATS):
+            pub.put(Event(seq=pub.next_seq(), kind="estop", source="operator",
+                          payload={"active": True, "reason": args.reason}))  # fmt: skip
+            time.sleep(0.02)
+        pub.undeclare()
+    print(f"e-stop sent on {keys.events} ({ESTOP_REPEATS} times)")
+    return 0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:  # pragma: no cover

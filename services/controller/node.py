@@ -6,6 +6,8 @@ Out: MotorCommand(k) answering RobotState(k) (control QoS), ControllerStatus (bu
 Events (step_start, touchdown, fall, fault).
 
 ctl ops: reset (clear a fault, stand again), estop (fault -> safe damping command), info.
+An active ``estop`` Event from another service or the operator is an e-stop too
+(``OBEYS_ESTOP``, docs/architecture.md "E-stop").
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from services.controller.core import ControllerCore
 
 class ControllerNode(Node):
     SERVICE = "controller"
+    OBEYS_ESTOP = True
 
     def __init__(self, cfg: ControllerConfig, session: Any = None, bus=None) -> None:
         self.core = ControllerCore(cfg)  # model and QP built before any Zenoh
@@ -115,6 +118,13 @@ class ControllerNode(Node):
             self.set_state("active")
 
     # -- control ------------------------------------------------------------------------
+    def on_estop(self, event) -> None:
+        if self.core.faulted:
+            return  # already in the safe state (and its event already sent)
+        self.core.fault("estop")
+        self.set_state("faulted")
+        self.event("estop", active=True, source_event=event.source)
+
     def handle_control(self, op: str, args: dict) -> dict:
         core = self.core
         if op == "reset":

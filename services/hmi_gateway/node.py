@@ -89,8 +89,8 @@ class HmiGatewayNode(Node):
         for ev in self.events_in.drain():
             if ev.source == self.name:
                 continue  # our own events come back to us; they are not orders
-            if ev.kind == "estop":
-                self.core.estop = True
+            if ev.kind == "estop" and ev.payload.get("active", True):
+                self.core.estop = True  # a cleared e-stop (active false) is not an order
             elif ev.kind == "fault":
                 self.core.fault = True
 

@@ -15,6 +15,7 @@ that answers a state older than the last one published is counted ``late``.
 
 ctl ops: reset {keyframe}, pause, resume, push {force, duration, torque}, estop, clear_estop,
 info. Events: fall, push, estop, reset, fault (physics warnings), info (max_ticks reached).
+An active ``estop`` Event from another service or the operator is an e-stop too.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from services.sim.core import SimCore
 
 class SimNode(Node):
     SERVICE = "sim"
+    OBEYS_ESTOP = True
 
     def __init__(self, cfg: SimConfig, session: Any = None, bus=None) -> None:
         self.core = SimCore(cfg)  # before the base: a bad keyframe fails before any Zenoh
@@ -184,6 +186,10 @@ class SimNode(Node):
             self.event(ev.kind, tick=ev.tick, t=ev.tick * self.core.dt, **ev.payload)
 
     # -- control ------------------------------------------------------------------------
+    def on_estop(self, event) -> None:
+        self.core.estop()  # joint damping until ctl clear_estop; a no-op when already
+        self._publish_events()
+
     def handle_control(self, op: str, args: dict) -> dict:
         core = self.core
         if op == "reset":
