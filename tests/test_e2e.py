@@ -59,11 +59,11 @@ def _kill_tree(proc: subprocess.Popen) -> None:
         proc.kill()
 
 
-def _launch(scenario: str, out: Path) -> subprocess.Popen:
+def _launch(scenario: str, out: Path, *extra: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen(
         [sys.executable, "-m", "deploy.cli", "run", "--scenario", scenario, "--out", str(out),
-         "--quiet"],
+         "--quiet", *extra],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
 
@@ -82,7 +82,9 @@ def test_launcher_stand_then_sigterm(tmp_path) -> None:
     try:
         _wait_tick(out / "session.mcap", 1500, proc, timeout=120)
         kids = _children(proc.pid)
-        assert len(kids) == 7, kids  # router + 6 services
+        # router, recorder, robot_side (sim + controller), hmi_side (gateway + reference),
+        # pilot: the default placement (deploy/placement.py)
+        assert len(kids) == 5, kids
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         code = proc.wait(timeout=30)
@@ -100,9 +102,36 @@ def test_launcher_stand_then_sigterm(tmp_path) -> None:
     print(f"stopped in {gone_after:.2f} s (services within the launcher's 5 s grace)")
 
 
+def test_killing_the_robot_side_process_mid_walk_is_safe(tmp_path) -> None:
+    """The default placement, in realtime (the pilot streams on, as a cRIO does): sim and
+    controller die together (one process); the HMI side sees the robot go stale and the
+    force on the pilot goes to zero and stays there."""
+    out = tmp_path / "kill-robot-side"
+    proc = _launch("velocity-tracking", out, "--mode", "realtime")
+    try:
+        _wait_tick(out / "session.mcap", 5000, proc, timeout=180)
+        robot_side = [
+            k for k in _children(proc.pid)
+            if b"deploy.group" in Path(f"/proc/{k}/cmdline").read_bytes()
+            and b"services.sim" in Path(f"/proc/{k}/cmdline").read_bytes()
+        ]  # fmt: skip
+        assert len(robot_side) == 1
+        os.kill(robot_side[0], signal.SIGKILL)
+        code = proc.wait(timeout=60)  # nothing hangs
+        log = proc.stdout.read().decode()
+    finally:
+        _kill_tree(proc)
+    assert code == 1 and "robot_side exited unexpectedly" in log, log
+    recs = list(read_records(out / "session.mcap"))
+    sent = [r.data for r in recs if r.topic.endswith("/human/haptic_sent")]
+    tail = sent[-20:]
+    assert tail and all(np.allclose(s["force"], 0.0) for s in tail), tail[-1:]
+    assert tail[-1]["flags"] & 2, tail[-1]  # HapticFlags.STALE: no robot any more
+
+
 def test_killing_the_controller_mid_walk_is_safe(tmp_path) -> None:
     out = tmp_path / "kill"
-    proc = _launch("velocity-tracking", out)
+    proc = _launch("velocity-tracking", out, "--placement", "split")  # the controller alone
     try:
         _wait_tick(out / "session.mcap", 5000, proc, timeout=180)
         controller = [
