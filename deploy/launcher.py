@@ -184,7 +184,8 @@ def wait_for_liveliness(
             name = dead[0]
             code = stack.procs[name].returncode
             raise StartError(
-                f"{name} exited (code {code}) while starting; the end of "
+                f"{placement_mod.describe(stack.procs[name].spec)} exited (code {code}) while "
+                "starting; the end of "
                 f"{stack.procs[name].log_path}:\n{stack.log_tail(name)}"
             )
         if wanted <= watch.update():
@@ -478,7 +479,7 @@ def run_stack(
                 break
             dead = stack.dead()
             if dead:
-                reason = f"{dead[0]} exited unexpectedly"
+                reason = f"{placement_mod.describe(stack.procs[dead[0]].spec)} exited unexpectedly"
                 print(f"\n{reason}:\n{stack.log_tail(dead[0])}", file=sys.stderr)
                 # Let the others react (fault events, the sim damping, the haptic force
                 # ramping to zero) and the recorder keep it, then stop them.

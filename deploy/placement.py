@@ -70,3 +70,20 @@ def place(specs: Sequence[ServiceSpec], placement: str) -> list[ServiceSpec]:
         if spec not in out:
             out.append(spec)
     return out
+
+
+def members_of(spec: ServiceSpec) -> tuple[str, ...]:
+    """The services a process runs: a group's members, else the process itself."""
+    argv = spec.argv
+    members = [
+        shlex.split(argv[i + 1])[1].removeprefix("services.")
+        for i, flag in enumerate(argv[:-1])
+        if flag == "--member"
+    ]
+    return tuple(members) if members else (spec.name,)
+
+
+def describe(spec: ServiceSpec) -> str:
+    """``hmi_side (hmi_gateway, reference)`` for a group, the name for one service."""
+    members = members_of(spec)
+    return spec.name if members == (spec.name,) else f"{spec.name} ({', '.join(members)})"

@@ -121,7 +121,7 @@ def test_killing_the_robot_side_process_mid_walk_is_safe(tmp_path) -> None:
         log = proc.stdout.read().decode()
     finally:
         _kill_tree(proc)
-    assert code == 1 and "robot_side exited unexpectedly" in log, log
+    assert code == 1 and "robot_side (sim, controller) exited unexpectedly" in log, log
     recs = list(read_records(out / "session.mcap"))
     sent = [r.data for r in recs if r.topic.endswith("/human/haptic_sent")]
     tail = sent[-20:]

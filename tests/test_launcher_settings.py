@@ -387,7 +387,7 @@ def test_run_stand_with_the_tello_hmi_codec_set_per_service(tmp_path) -> None:
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["end_reason"] == "done" and not metrics["fell"]
     assert metrics["packets_rejected"]["total"] == 0, metrics["packets_rejected"]
-    log = (out / "logs" / "hmi_gateway.log").read_text()
+    log = (out / "logs" / "hmi_side.log").read_text()  # the gateway's process (placement)
     assert "codec tello-hmi" in log, log
     health = [r.data for r in read_records(out / "session.mcap") if r.kind == "Health"]
     gateway = [h for h in health if h["service"] == "hmi_gateway"][-1]["counters"]
@@ -423,7 +423,10 @@ def test_up_fails_loudly_when_a_service_dies_while_starting(tmp_path) -> None:
         cwd=ROOT, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    assert "hmi_gateway exited (code 1) while starting" in proc.stderr, proc.stderr
+    # the gateway's process under the default placement: the HMI side, named with its members
+    assert "hmi_side (hmi_gateway, reference) exited (code 1) while starting" in proc.stderr, (
+        proc.stderr
+    )
     assert "cannot start" in proc.stderr  # the tail of the gateway's own log
     assert "stopped what had started" in proc.stderr
     assert "are alive" not in proc.stdout
