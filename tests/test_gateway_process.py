@@ -41,9 +41,12 @@ def test_gateway_and_pilot_processes_talk_udp_and_stop_cleanly(zenoh_cfg, router
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
     try:
-        time.sleep(2.5)
-        got = humans.drain()
-        assert pilot.poll() is None and gw.poll() is None
+        got: list[HumanState] = []
+        end = time.monotonic() + 30.0  # start-up takes seconds on a loaded 2-core machine
+        while len(got) <= 500 and time.monotonic() < end:
+            time.sleep(0.2)
+            got += humans.drain()
+            assert pilot.poll() is None and gw.poll() is None
         assert len(got) > 500, "HumanState from the gateway process"
         assert all(b.tick > a.tick for a, b in itertools.pairwise(got))
     finally:
