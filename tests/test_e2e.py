@@ -102,25 +102,30 @@ def test_launcher_stand_then_sigterm(tmp_path) -> None:
     print(f"stopped in {gone_after:.2f} s (services within the launcher's 5 s grace)")
 
 
+def _kill_mid_walk(proc: subprocess.Popen, out: Path, *needles: bytes) -> tuple[int, str]:
+    """SIGKILL the one child process whose command line has every needle, once the robot
+    is 5 s into the walk; the launcher's exit code and output (nothing may hang)."""
+    try:
+        _wait_tick(out / "session.mcap", 5000, proc, timeout=180)
+        victims = [
+            k for k in _children(proc.pid)
+            if all(n in Path(f"/proc/{k}/cmdline").read_bytes() for n in needles)
+        ]  # fmt: skip
+        assert len(victims) == 1, victims
+        os.kill(victims[0], signal.SIGKILL)
+        code = proc.wait(timeout=60)
+        return code, proc.stdout.read().decode()
+    finally:
+        _kill_tree(proc)
+
+
 def test_killing_the_robot_side_process_mid_walk_is_safe(tmp_path) -> None:
     """The default placement, in realtime (the pilot streams on, as a cRIO does): sim and
     controller die together (one process); the HMI side sees the robot go stale and the
     force on the pilot goes to zero and stays there."""
     out = tmp_path / "kill-robot-side"
     proc = _launch("velocity-tracking", out, "--mode", "realtime")
-    try:
-        _wait_tick(out / "session.mcap", 5000, proc, timeout=180)
-        robot_side = [
-            k for k in _children(proc.pid)
-            if b"deploy.group" in Path(f"/proc/{k}/cmdline").read_bytes()
-            and b"services.sim" in Path(f"/proc/{k}/cmdline").read_bytes()
-        ]  # fmt: skip
-        assert len(robot_side) == 1
-        os.kill(robot_side[0], signal.SIGKILL)
-        code = proc.wait(timeout=60)  # nothing hangs
-        log = proc.stdout.read().decode()
-    finally:
-        _kill_tree(proc)
+    code, log = _kill_mid_walk(proc, out, b"deploy.group", b"services.sim")
     assert code == 1 and "robot_side (sim, controller) exited unexpectedly" in log, log
     recs = list(read_records(out / "session.mcap"))
     sent = [r.data for r in recs if r.topic.endswith("/human/haptic_sent")]
@@ -132,18 +137,7 @@ def test_killing_the_robot_side_process_mid_walk_is_safe(tmp_path) -> None:
 def test_killing_the_controller_mid_walk_is_safe(tmp_path) -> None:
     out = tmp_path / "kill"
     proc = _launch("velocity-tracking", out, "--placement", "split")  # the controller alone
-    try:
-        _wait_tick(out / "session.mcap", 5000, proc, timeout=180)
-        controller = [
-            k for k in _children(proc.pid)
-            if b"services.controller" in Path(f"/proc/{k}/cmdline").read_bytes()
-        ]  # fmt: skip
-        assert len(controller) == 1
-        os.kill(controller[0], signal.SIGKILL)
-        code = proc.wait(timeout=60)  # nothing hangs
-        log = proc.stdout.read().decode()
-    finally:
-        _kill_tree(proc)
+    code, log = _kill_mid_walk(proc, out, b"services.controller")
     assert code == 1 and "controller exited unexpectedly" in log, log
     events = json.loads((out / "events.json").read_text())
     sim_faults = [e for e in events if e["kind"] == "fault" and e["source"] == "sim"]
