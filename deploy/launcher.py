@@ -301,6 +301,43 @@ def write_run_record(
     (out / "run.json").write_text(json.dumps(record, indent=1))
 
 
+def _keep_scenario(scenario: str, out: Path) -> None:
+    """The scenario file beside the run's record (``run --from`` runs that copy)."""
+    from services.pilot.scenario import load_scenario
+
+    src = Path(load_scenario(scenario).path)
+    if src.resolve() != (out / "scenario.toml").resolve():
+        (out / "scenario.toml").write_text(src.read_text())
+
+
+class RunFromError(ValueError):
+    """A run folder that cannot be run again."""
+
+
+def from_run(folder: Path) -> dict[str, Any]:
+    """What ``run --from FOLDER`` runs: the scenario file, mode, placement, engage time and
+    settings recorded in FOLDER (run.json, scenario.toml); RunFromError names what is
+    missing. The services' defaults are the code's: the same commit reproduces the run."""
+    record_path = folder / "run.json"
+    try:
+        record = json.loads(record_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RunFromError(f"{record_path}: not a run record ({exc})") from None
+    if record.get("kind") != "run":
+        raise RunFromError(f"{record_path}: kind {record.get('kind')!r}, not a `run` record")
+    scenario = folder / "scenario.toml"
+    if not scenario.is_file():
+        raise RunFromError(f"{scenario}: missing (a run folder from before `run --from`)")
+    return {
+        "scenario": str(scenario.resolve()),
+        "mode": record["mode"],
+        "placement": record.get("placement", "split"),
+        "engage_at_s": record.get("engage_at_s", 0.0),
+        "sets": list(record.get("settings", [])),
+        "git_commit": record.get("git_commit"),
+    }
+
+
 def add_settings_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--set",
@@ -346,6 +383,13 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--no-engage", action="store_true", help="never engage: the robot stands (operator's ctl)"
+    )
+    p.add_argument(
+        "--from",
+        dest="from_run",
+        metavar="FOLDER",
+        help="run again what the run folder FOLDER ran (its scenario file, mode, placement, "
+        "engage time and settings; --set adds to them); needs --out",
     )
     add_settings_arguments(p)
 
@@ -423,7 +467,9 @@ def run_stack(
     plan = plan_stack(env, {"pilot"}, sets, config_file, placement)  # SettingsError: nothing
     specs = plan.specs
     out.mkdir(parents=True, exist_ok=True)
-    write_run_record(out, plan, mode, command, scenario=scenario, kind="run")
+    write_run_record(out, plan, mode, command, scenario=scenario, kind="run",
+                     engage_at_s=engage_at_s)  # fmt: skip
+    _keep_scenario(scenario, out)
     if header:
         print(header, flush=True)
     scheduling = rt_scheduling(plan.configs["recorder"].timing.rt_priority, "launcher")
@@ -562,6 +608,25 @@ def _print_progress(state: Any, x0: float | None, wall: float, health: dict, dt:
 
 
 def run_main(args: argparse.Namespace) -> int:
+    if args.from_run:
+        if not args.out:
+            print("telelocomotion run --from: give --out (a new folder)", file=sys.stderr)
+            return 2
+        try:
+            again = from_run(Path(args.from_run))
+        except RunFromError as exc:
+            print(f"telelocomotion run --from: {exc}", file=sys.stderr)
+            return 2
+        commit = git_commit()
+        if again["git_commit"] and commit and again["git_commit"] != commit:
+            print(f"telelocomotion run --from: recorded at commit {again['git_commit'][:12]}, "
+                  f"this is {commit[:12]}: defaults may differ", file=sys.stderr)  # fmt: skip
+        args.scenario, args.mode, args.placement = (
+            again["scenario"], again["mode"], again["placement"]
+        )  # fmt: skip
+        args.sets = [*again["sets"], *args.sets]
+        args.no_engage = again["engage_at_s"] is None
+        args.engage_at = again["engage_at_s"] or 0.0
     out = Path(args.out or f"runs/{Path(args.scenario).stem}")
     try:
         result = run_stack(

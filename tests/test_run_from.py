@@ -1,0 +1,57 @@
+"""`telelocomotion run --from FOLDER`: a run folder runs its run again (lockstep: the same
+MotorCommand stream), and a folder that is not a run record fails in one line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from common.recording import read_records
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "deploy.cli", "run", "--quiet", *args],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
+
+
+def _commands(folder: Path) -> dict[int, list[float]]:
+    return {
+        r.data["tick"]: r.data["torque"]
+        for r in read_records(folder / "session.mcap")
+        if r.kind == "MotorCommand"
+    }
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_a_run_folder_runs_again_to_the_same_motor_commands(tmp_path) -> None:
+    scenario = tmp_path / "short.toml"
+    text = (ROOT / "services/pilot/scenarios/step-in-place.toml").read_text()
+    scenario.write_text(text.replace("15.0", "3.0"))
+    first, again = tmp_path / "first", tmp_path / "again"
+    p = _run("--scenario", str(scenario), "--out", str(first), "--set", "all.record.every=1",
+             "--set", "pilot.seed=7")  # fmt: skip
+    assert p.returncode == 0, p.stdout + p.stderr
+    scenario.unlink()  # the folder keeps its own copy
+    q = _run("--from", str(first), "--out", str(again))
+    assert q.returncode == 0, q.stdout + q.stderr
+    record = json.loads((again / "run.json").read_text())
+    assert "pilot.seed=7" in record["settings"] and record["mode"] == "lockstep"
+    a, b = _commands(first), _commands(again)
+    ticks = [k for k in sorted(set(a) & set(b)) if k <= 3000]  # up to the scenario's end
+    assert len(ticks) == 3001
+    assert all(a[k] == b[k] for k in ticks), [k for k in ticks if a[k] != b[k]][:5]
+
+
+def test_run_from_a_folder_without_a_record_fails_in_one_line(tmp_path) -> None:
+    p = _run("--from", str(tmp_path), "--out", str(tmp_path / "x"))
+    assert p.returncode == 2
+    assert "not a run record" in p.stderr and "Traceback" not in p.stderr
+    p = _run("--from", str(tmp_path))
+    assert p.returncode == 2 and "give --out" in p.stderr
