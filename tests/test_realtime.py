@@ -22,7 +22,7 @@ from common.node import Node, alive_services, control
 from common.recording import load_by_kind
 from deploy.compose import load_compose
 from deploy.launcher import DEFAULT_PLACEMENT, Stack, free_port, wait_tcp
-from deploy.placement import place
+from deploy.placement import members_of, place
 from deploy.report import write_report
 from deploy.settings import apply as apply_settings
 
@@ -111,12 +111,7 @@ def run_in_order(
         overrides.setdefault(svc, []).append(kv)
     specs = apply_settings(load_compose(env, profiles={"pilot"}), overrides)
     processes = place(specs, DEFAULT_PLACEMENT)
-    process_of = {
-        name: next(
-            p for p in processes if p.name == name or f"services.{name}" in " ".join(p.argv).split()
-        )
-        for name in (*first, *then)
-    }
+    process_of = {name: p for p in processes for name in members_of(p)}
     stack = Stack(env, out / "logs")
     node = None
     try:
