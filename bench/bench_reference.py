@@ -11,7 +11,7 @@ from common import lip
 from common.messages import HumanState, RobotState
 from services.reference.config import ReferenceConfig
 from services.reference.core import ReferenceCore
-from services.reference.step_timing import StepTimeFit, eq17_start
+from services.reference.step_timing import StepTimeFit, swing_z_start
 
 
 def _pilot_states(n: int, x_h: float) -> list[HumanState]:
@@ -65,7 +65,7 @@ def _tick_samples(n: int = 6000) -> tuple[list[float], list[float], list[float]]
 
 def _fit(n_samples: int) -> StepTimeFit:
     fit = StepTimeFit(0.0, 0.25, 0.06)
-    t0 = eq17_start(0.007, 0.25, 0.06)
+    t0 = swing_z_start(0.007, 0.25, 0.06)
     fit.begin(0.007, 0.27, 0.055)
     rng = np.random.default_rng(0)
     for i in range(n_samples):
@@ -86,7 +86,7 @@ def run() -> list[Row]:
         rows.append(row(f"Eq. 14 LM refit, {n} samples (warm)", time_us(fit.refit, n=500)))
 
         def cold(fit=fit) -> None:
-            fit.p[:] = (eq17_start(0.007, 0.27, 0.055), 0.27, 0.055)
+            fit.p[:] = (swing_z_start(0.007, 0.27, 0.055), 0.27, 0.055)
             fit.refit()
 
         rows.append(row(f"Eq. 14 LM refit, {n} samples (cold start)", time_us(cold, n=300)))
@@ -94,7 +94,7 @@ def run() -> list[Row]:
 
     fit = _fit(150)
     t, z = fit._t[: fit.n].copy(), fit._z[: fit.n].copy()
-    p0 = np.array([eq17_start(0.007, 0.27, 0.055), 0.27, 0.055])
+    p0 = np.array([swing_z_start(0.007, 0.27, 0.055), 0.27, 0.055])
     rows.append(
         row(
             "scipy least_squares(method='lm'), 150 samples",

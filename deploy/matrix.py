@@ -70,6 +70,26 @@ def pilot_dsps(events: Sequence[dict[str, Any]], dt: float) -> list[tuple[float,
     return out
 
 
+def stop_overshoot(target: Any, t: Any, x: Any) -> float | None:
+    """How far the robot went past the target's last stop [m], in the direction the target
+    was moving, after it stopped (None: the target never moves or the run ended before).
+    ``target``: services.pilot.scenario.TargetTrajectory; ``t``, ``x``: per tick (CoM x
+    relative to the start; the pilot places the target on the robot's first tick)."""
+    import numpy as np
+
+    moving = [i for i, seg in enumerate(target.scenario.segments) if seg.speed != 0.0]
+    if not moving:
+        return None
+    last = moving[-1]
+    direction = math.copysign(1.0, target.scenario.segments[last].speed)
+    t_stop = target.starts[last + 1][0] if last + 1 < len(target.starts) else target.end_t
+    after = np.asarray(t) >= t_stop
+    if not after.any():
+        return None
+    stop_x = target.at(t_stop)[0]
+    return max(0.0, float(np.max(direction * (np.asarray(x)[after] - stop_x))))
+
+
 def run_lockstep(task: Task) -> dict[str, Any]:
     """One pilot x scenario in the one-process closed loop: the row of the table."""
     import numpy as np
@@ -98,6 +118,7 @@ def run_lockstep(task: Task) -> dict[str, Any]:
     end_t = res.fall_t if res.fell else len(res.trace.t) * res.dt
     before = [d for d in dsps if d[1] <= end_t]
     longest = max(before, key=lambda d: d[1] - d[0], default=None)
+    target = TargetTrajectory(load_scenario(task.scenario))
     return {
         "seed": task.seed,
         "scenario": task.scenario,
@@ -111,7 +132,8 @@ def run_lockstep(task: Task) -> dict[str, Any]:
         "wall_s": wall,
         "x_end_m": res.final_x,
         "walked_m": _walked(com_x),
-        "target_end_m": TargetTrajectory(load_scenario(task.scenario)).end_x,
+        "target_end_m": target.end_x,
+        "stop_overshoot_m": stop_overshoot(target, np.asarray(res.trace.t), com_x),
         "touchdown_sync_ms": sync,
         "dcm_err_rms": {"sagittal": sag, "frontal": front},
         # the pilot's longest DSP (after the first) before the end or the fall: (start, end) s
@@ -285,6 +307,7 @@ def table_row(r: dict[str, Any]) -> list[str]:
         fell,
         _f(r["walked_m"], ".2f"),
         f"{_f(r['x_end_m'], '.2f')} / {_f(r['target_end_m'], '.2f')}",
+        _f(r.get("stop_overshoot_m"), ".2f"),
         f"{_f(sync.get('p50'), '.0f')} ({sync.get('n', 0)})",
         f"{_f(dcm['sagittal'], '.3f')} / {_f(dcm['frontal'], '.3f')}",
         dsp,
@@ -304,6 +327,7 @@ COLUMNS = [
     "fell?",
     "walked [m]",
     "x end / target [m]",
+    "stop overshoot [m]",
     "touchdown sync p50 [ms] (n)",
     "DCM err RMS sag / front",
     "longest pilot DSP [s] @ t",

@@ -228,7 +228,7 @@ def test_two_step_to_reaches_any_target(gait, x0, xd0, xt, xdt):
     assert state == pytest.approx((xt, xdt), abs=1e-8)
 
 
-def test_eq17_swing_and_its_threshold_crossings():
+def test_eq14_swing_and_its_threshold_crossings():
     t_ssp, z_cl = 0.25, 0.06
     assert lip.swing_z(0.0, t_ssp, z_cl) == 0.0
     assert lip.swing_z(t_ssp / 2, t_ssp, z_cl) == pytest.approx(z_cl)

@@ -35,9 +35,11 @@ def test_long_dsp_walks_then_stands_without_falling():
 
 # Pilot seeds of long-dsp the robot does not survive yet (docs/reference.md, "Long DSP"):
 # the held DSP's CoP is now kept inside the feet's support polygon and the footholds keep
-# the DCM near the landed foot (seeds 3, 4, 5 pass since), but in these the robot's DCM
-# is already outside the polygon when the pilot lingers: no CoP of the feet can stop it.
-LONG_DSP_FALLS = {1, 2, 6}
+# the DCM near the landed foot (seeds 3, 4, 5 pass since), and since the pilot previews
+# the target (pilot.preview_s) and the robot does not overstep its capture point
+# (foothold.max_overstep) seeds 2 and 6 pass too; in seed 1 the robot's DCM is already
+# outside the polygon when the pilot lingers: no CoP of the feet can stop it.
+LONG_DSP_FALLS = {1}
 
 
 @pytest.mark.parametrize(

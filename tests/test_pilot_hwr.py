@@ -31,11 +31,11 @@ def _drive(feedback: bool, seconds: float = 44.0):
     ref = walking_core(load(ReferenceConfig, env={}))
     n = round(seconds / DT)
     robot_x = np.zeros(n)
-    seen = [None, None]
+    seen = [(None, None), (None, None)]
     force = np.zeros(2)
     events = []
     for k in range(n):
-        out = pilot.step(k, force, seen[-2] if feedback else None)
+        out = pilot.step(k, force, *(seen[-2] if feedback else (None, None)))
         events += out.events
         v = val.check(codec.encode_state(out.sample), ("127.0.0.1", 1), k * DT)
         assert v.human is not None, v.reason
@@ -43,7 +43,7 @@ def _drive(feedback: bool, seconds: float = 44.0):
         robot_x[k] = r.reference.com_pos[0]
         if feedback:
             force = np.asarray(r.haptic.force)
-        seen.append(float(robot_x[k]))
+        seen.append((float(robot_x[k]), float(r.reference.com_vel[0])))
     return robot_x, events
 
 
@@ -72,13 +72,12 @@ def test_hwr_driven_by_the_pilot_alone_walks_at_the_scenario_speeds() -> None:
 def test_with_visual_feedback_the_pilot_keeps_the_robot_on_the_target() -> None:
     x, events = _drive(feedback=True)
     segments = _segments(events)
-    for i, (v, _t0, t1, x1) in enumerate(segments):
+    for v, _t0, t1, x1 in segments:
         got = x[round(t1 / DT) - 1]
-        # the last segment is the abrupt stop from 0.3 m/s, which overshoots (as it did
-        # for the paper's pilot) and is coming back when the scenario ends
-        tol = 0.2 if i == len(segments) - 1 else 0.1
-        assert got == pytest.approx(x1, abs=tol), (v, got, x1)
-    # the overshoot of the abrupt stop is bounded, and the pilot brings the robot back
+        assert got == pytest.approx(x1, abs=0.1), (v, got, x1)
+    # the pilot sees the stop from 0.3 m/s coming (pilot.preview_s) and brakes for it: the
+    # reference passes the target by about 0.1 m and ends on it (it overshot 0.3 m and
+    # walked back before the preview)
     overshoot = x.max() - segments[-1][3]
-    assert 0.0 < overshoot < 0.4
-    assert x[-1] < x.max() - 0.1
+    assert 0.0 <= overshoot < 0.15
+    assert x[-1] == pytest.approx(segments[-1][3], abs=0.05)

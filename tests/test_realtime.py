@@ -48,15 +48,17 @@ def run_cli(out: Path, scenario: str, *extra: str) -> dict:
     return m
 
 
-def moving_segments(m: dict) -> list[dict]:
-    return [s for s in m["segments"] if s["target_mps"] != 0.0]
-
-
 def test_realtime_velocity_tracking(tmp_path) -> None:
     m = run_cli(tmp_path / "vt", "velocity-tracking")
     assert m["_exit"] == 0 and not m["fell"], m["_output"]
-    assert m["distance_x_m"] >= 6.0
-    for seg in moving_segments(m):
+    # the robot reaches the target's 6.0 m and stops on it (the final stop overshoots
+    # by at most 0.10 m: docs/results.md); the pilot aims at the target, so where the
+    # robot comes to rest is 6.0 m give or take the pilot's own error
+    assert m["max_forward_m"] >= 6.0
+    assert m["max_forward_m"] <= 6.10
+    assert abs(m["distance_x_m"] - 6.0) <= 0.10
+    assert len(m["segments"]) == 5
+    for seg in m["segments"]:  # every segment, the final stop too
         assert abs(seg["mean_mps"] - seg["target_mps"]) <= 0.05, seg
     assert m["qp_solved_share"] > 0.999
     # robot and pilot events on one clock: the touchdowns pair up within a step

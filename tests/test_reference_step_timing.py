@@ -98,9 +98,9 @@ def test_own_lm_agrees_with_scipy_least_squares_lm():
 
 
 def fit_start(z_detect):
-    from services.reference.step_timing import eq17_start
+    from services.reference.step_timing import swing_z_start
 
-    return np.array([eq17_start(z_detect, 0.25, 0.06), 0.25, 0.06])
+    return np.array([swing_z_start(z_detect, 0.25, 0.06), 0.25, 0.06])
 
 
 def test_predicted_touchdown_is_the_4mm_crossing():

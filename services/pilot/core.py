@@ -6,7 +6,9 @@ before the first, or when running without a robot). The pilot:
 
 1. sees the robot and the target with a reaction delay (~0.2 s);
 2. chooses the robot speed it wants: the target's speed plus a position feedback on the
-   target error, v = v_target + k_pos (x_target - x_robot) (+ k_vel on speed error);
+   target error, v = v_target + k_pos (x_target - x_robot) (+ k_vel on speed error), both
+   taken ``preview_s`` ahead (the target then, the robot moved on at the target's pace):
+   a tracking human sees a stop coming and brakes for it;
 3. turns that speed into a lean through the stepping mapping it was trained on, the
    inverse of the H-LIP P1 mapping (common.lip.p1_xh_for_speed) at the HWR scale;
 4. moves its body (services/pilot/human.py), which steps in place and reacts to the
@@ -102,6 +104,7 @@ class PilotCore:
         self.delay_ticks = max(0, round(ps.reaction_delay_s / dt))
         self._seen: deque[tuple[float | None, float | None]] = deque(maxlen=self.delay_ticks + 1)
         self.k_pos, self.k_vel, self.v_max = ps.k_pos, ps.k_vel, ps.v_max
+        self.preview_s = ps.preview_s
         self.start_wait_s = start_wait_s
         self.target: TargetTrajectory | None = None
         self.t_start = 0.0  # scenario time 0 (when the target is placed)
@@ -140,10 +143,13 @@ class PilotCore:
             self._seen.append((robot_x, robot_v))
             seen_x, seen_v = self._seen[0]
             t_seen = max(ts - self.delay_ticks * self.dt, 0.0)
-            seen_target_x, seen_target_v = self.target.at(t_seen)
+            seen_target_x, seen_target_v = self.target.at(t_seen + self.preview_s)
             v_want = seen_target_v
             if seen_x is not None:
-                v_want += self.k_pos * (seen_target_x - seen_x)
+                # where the robot will be by then if it keeps the target's present pace (not
+                # its own speed, which a lingering DSP stops and starts within a step)
+                ahead_x = seen_x + self.target.at(t_seen)[1] * self.preview_s
+                v_want += self.k_pos * (seen_target_x - ahead_x)
                 if seen_v is not None:
                     v_want += self.k_vel * (seen_target_v - seen_v)
             v_want = min(max(v_want, -self.v_max), self.v_max)

@@ -84,6 +84,12 @@ class FootholdConfig:
     # 10 pilot seeds in lockstep instead of 4, but realtime velocity-tracking fell for 12
     # of 12 drawn pilots (docs/results.md); realtime is the product's mode
     max_next_dcm: float | None = None  # None: no cap
+    # a stop or a reversal: the robot's DCM at the start of its next step may lie at most
+    # this far behind the new stance foot when the robot moves forward (ahead of it when
+    # it moves backward) [m]. The pilot brakes a step by stepping past its capture point
+    # and pushing with its ankles; on line feet the robot cannot, and a foot far ahead of
+    # its DCM leaves it in a double support it rolls back out of (docs/reference.md, "Stops")
+    max_overstep: float | None = 0.03  # None: as the scaled HWR wants
     min_width: float = 0.06  # lateral step saturation (no crossing of the feet)
     max_width: float = 0.40
 

@@ -115,7 +115,7 @@ class ReferenceCore:
         self.t_ssp_est = self.nominal_ssp  # detected SSP duration, current step
         self.t_ssp_prior = self.nominal_ssp  # last step's measured SSP duration
         self.t_dsp_est = self.nominal_dsp
-        self.eq17_prior = (cfg.gait.t_ssp, cfg.gait.z_cl)  # last step's Eq. 14 fit
+        self.swing_z_prior = (cfg.gait.t_ssp, cfg.gait.z_cl)  # last step's Eq. 14 fit
         self.z_cl_est = cfg.gait.z_cl
         self._robot_ok = False
         self.human: HumanState | None = None
@@ -244,7 +244,7 @@ class ReferenceCore:
                     max(measured, cfg.step_timing.t_ssp_min), cfg.step_timing.t_ssp_max
                 )
                 if self.fit.fit is not None:
-                    self.eq17_prior = (self.fit.fit.t_ssp, self.fit.fit.z_cl)
+                    self.swing_z_prior = (self.fit.fit.t_ssp, self.fit.fit.z_cl)
         elif transition == D2S:
             # a held DSP (the pilot lingered) is not the walking DSP Eq. 6 plans with:
             # it would make the next steps plan for a coasting DSP that is then held
@@ -253,7 +253,7 @@ class ReferenceCore:
                 a = cfg.step_timing.dsp_filter
                 self.t_dsp_est = (1.0 - a) * self.t_dsp_est + a * measured
             z_swing = self._h_feet[1 - stance][2] if h is not None else self.swing_on_z
-            self.fit.begin(z_swing, *self.eq17_prior)
+            self.fit.begin(z_swing, *self.swing_z_prior)
             self.swing_ticks = 0
             if not self.autonomous:
                 self.t_ssp_est = self.t_ssp_prior
@@ -821,6 +821,13 @@ class ReferenceCore:
         scaled_next = sc.length * hwr.next_step_dcm()
         if fc.max_next_dcm is not None:
             scaled_next = min(scaled_next, fc.max_next_dcm)
+        if fc.max_overstep is not None and robot_ok:
+            # no step past the capture point by more than max_overstep in the direction
+            # the robot moves: line feet have no ankle torque to brake with
+            if self._r_vel[0] > 0.0:
+                scaled_next = max(scaled_next, -fc.max_overstep)
+            elif self._r_vel[0] < 0.0:
+                scaled_next = min(scaled_next, fc.max_overstep)
         if robot_ok:
             com, vel = self._r_com, self._r_vel
             foot_x, foot_y = self._r_feet[stance][:2]

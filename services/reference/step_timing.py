@@ -31,7 +31,7 @@ class SwingFit:
     n: int  # samples used
 
 
-def eq17_start(z_detect: float, t_ssp: float, z_cl: float) -> float:
+def swing_z_start(z_detect: float, t_ssp: float, z_cl: float) -> float:
     """t0 such that an Eq. 14 swing is at height ``z_detect`` at t = 0 (rising)."""
     c = 1.0 - 2.0 * z_detect / z_cl
     return -math.acos(min(max(c, -1.0), 1.0)) / TWO_PI * t_ssp
@@ -116,7 +116,7 @@ class StepTimeFit:
         self.n = 0
         self.fit = None
         self.prior = (t_ssp_prior, z_cl_prior)
-        self.p[:] = (eq17_start(z_detect - self.z0, t_ssp_prior, z_cl_prior), *self.prior)
+        self.p[:] = (swing_z_start(z_detect - self.z0, t_ssp_prior, z_cl_prior), *self.prior)
 
     def add(self, t: float, z: float) -> None:
         if self.n < self._t.size:

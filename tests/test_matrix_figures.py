@@ -1,0 +1,38 @@
+"""The matrix's stop figure on hand-made traces (deploy/matrix.py, stop_overshoot)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from deploy.matrix import stop_overshoot
+from services.pilot.scenario import TargetTrajectory, load_scenario
+
+
+def _trace(t_end: float) -> np.ndarray:
+    return np.arange(0.0, t_end, 0.001)
+
+
+def test_overshoot_counts_only_past_the_last_stop_in_the_direction_of_travel() -> None:
+    # velocity-tracking: 3 s in place, 2 m at 0.1, 2 m at 0.2, 2 m at 0.3 m/s, then 3 s of
+    # stop: the target stops at 3 + 20 + 10 + 6.667 = 39.667 s, at x = 6.0 m
+    target = TargetTrajectory(load_scenario("velocity-tracking"))
+    t = _trace(42.0)
+    x = np.where(t < 39.667, 6.5, 6.0)  # ahead before the stop: not counted
+    x[np.searchsorted(t, 40.5)] = 6.08  # 8 cm past the target after it stopped
+    assert stop_overshoot(target, t, x) == pytest.approx(0.08, abs=1e-9)
+    # short of the target after the stop: no overshoot
+    assert stop_overshoot(target, t, np.full_like(t, 5.9)) == 0.0
+    # a run that ends before the stop has no figure
+    assert stop_overshoot(target, _trace(30.0), np.zeros(30000)) is None
+
+
+def test_overshoot_of_a_backward_then_forward_scenario_is_forward() -> None:
+    # backward: -0.15 m/s for 2 m, stand, +0.15 m/s for 2 m back to 0, then stop: the last
+    # moving segment goes forward, so going past 0 forward is the overshoot
+    target = TargetTrajectory(load_scenario("backward"))
+    t = _trace(target.end_t + 1.0)
+    t_stop = target.starts[-1][0]
+    x = np.where(t >= t_stop + 0.5, 0.05, -0.5)
+    assert stop_overshoot(target, t, x) == pytest.approx(0.05, abs=1e-9)
+    assert stop_overshoot(target, t, x - 0.1) == 0.0  # it stopped 5 cm short
