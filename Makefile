@@ -21,9 +21,10 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-## run: the whole stack with the virtual pilot (lockstep), writing runs/<scenario>/report.md
+## run: the whole stack with the virtual pilot (lockstep), writing a new
+## runs/<scenario>-<time>/report.md (runs/latest links the newest)
 run: $(STAMP)
-	$(VENV)/bin/telelocomotion run --scenario $(SCENARIO) --out runs/$(SCENARIO)
+	$(VENV)/bin/telelocomotion run --scenario $(SCENARIO)
 
 ## test: every test, including the slow end-to-end ones
 test: $(STAMP)
@@ -54,7 +55,7 @@ fmt: $(STAMP)
 video: $(STAMP)
 	@$(PY) -c "import ctypes.util,sys; sys.exit(0 if ctypes.util.find_library('OSMesa') else 1)" || \
 		(apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null)
-	MUJOCO_GL=osmesa $(VENV)/bin/telelocomotion video runs/$(SCENARIO)
+	MUJOCO_GL=osmesa $(VENV)/bin/telelocomotion video runs/latest
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache .hypothesis

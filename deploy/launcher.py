@@ -33,13 +33,14 @@ from deploy.compose import ServiceSpec, load_compose
 from deploy.settings import SettingsError
 
 ROOT = Path(__file__).resolve().parents[1]
-STACK_FILE = ROOT / "runs" / ".stack.json"
+RUNS = ROOT / "runs"
+STACK_FILE = RUNS / ".stack.json"
 CLOCK_SOURCES = ("sim", "pilot")
 # Stop order: the human side and the controllers first, the recorder after them so it
 # keeps the last events, the router last.
 DEFAULT_PLACEMENT = "sides"  # docs/architecture.md, "Placements"
 STOP_WAVES = (
-    ("pilot", "hmi_gateway", "reference", "controller", "sim", "hmi_side", "robot_side"),
+    ("pilot", "hmi_gateway", "reference", "controller", "sim", "hmi_side", "robot_side", "stack"),
     ("recorder",),
     ("router",),
 )
@@ -249,6 +250,27 @@ def plan_stack(
     return Plan(placement_mod.place(specs, placement), configs, settings, placement)
 
 
+def new_run_folder(scenario: str, runs: Path = RUNS, now: float | None = None) -> Path:
+    """``runs/<scenario>-<YYYYmmdd-HHMMSS>`` (a suffix -2, -3 ... if that one exists)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
+    base = f"{Path(scenario).stem}-{stamp}"
+    out, n = runs / base, 2
+    while out.exists():
+        out, n = runs / f"{base}-{n}", n + 1
+    return out
+
+
+def point_latest(out: Path) -> Path:
+    """Make ``<out's parent>/latest`` a relative symlink to ``out``, replaced atomically."""
+    latest = out.parent / "latest"
+    tmp = out.parent / ".latest.tmp"
+    with contextlib.suppress(FileNotFoundError):
+        tmp.unlink()
+    tmp.symlink_to(out.name, target_is_directory=True)
+    os.replace(tmp, latest)
+    return latest
+
+
 def git_commit(root: Path = ROOT) -> str | None:
     try:
         out = subprocess.run(
@@ -369,7 +391,9 @@ def add_settings_arguments(p: argparse.ArgumentParser) -> None:
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="velocity-tracking", help="pilot scenario name or file")
     p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
-    p.add_argument("--out", help="run folder (default runs/<scenario>)")
+    p.add_argument(
+        "--out", help="run folder (default: a new runs/<scenario>-<time>/, runs/latest links it)"
+    )
     p.add_argument("--video", action="store_true", help="render a video after the run")
     p.add_argument("--timeout", type=float, default=0.0, help="wall-clock limit [s] (0: auto)")
     p.add_argument("--start-timeout", type=float, default=90.0, help="wait for liveliness [s]")
@@ -609,9 +633,6 @@ def _print_progress(state: Any, x0: float | None, wall: float, health: dict, dt:
 
 def run_main(args: argparse.Namespace) -> int:
     if args.from_run:
-        if not args.out:
-            print("telelocomotion run --from: give --out (a new folder)", file=sys.stderr)
-            return 2
         try:
             again = from_run(Path(args.from_run))
         except RunFromError as exc:
@@ -627,7 +648,9 @@ def run_main(args: argparse.Namespace) -> int:
         args.sets = [*again["sets"], *args.sets]
         args.no_engage = again["engage_at_s"] is None
         args.engage_at = again["engage_at_s"] or 0.0
-    out = Path(args.out or f"runs/{Path(args.scenario).stem}")
+    # --out is the caller's path (resolved against the caller's working directory: the
+    # services run in the repository); without it each run gets a folder of its own
+    out = Path(args.out).expanduser().resolve() if args.out else new_run_folder(args.scenario)
     try:
         result = run_stack(
             args.scenario,
@@ -661,6 +684,8 @@ def run_main(args: argparse.Namespace) -> int:
         cpu_s=result.cpu_s,
     )
     print(f"report: {out / 'report.md'}")
+    if not args.out:
+        point_latest(out)
     for key in ("distance_x_m", "final_x_m", "fell", "rtf", "sim_time_s"):
         if key in metrics:
             print(f"  {key}: {metrics[key]}")
@@ -697,11 +722,12 @@ def up_main(args: argparse.Namespace) -> int:
     if STACK_FILE.exists():
         print(f"a stack is already up ({STACK_FILE}); `telelocomotion down` first", file=sys.stderr)
         return 1
+    out = Path(args.out).expanduser().resolve()  # the caller's, not the services' cwd
     env = compose_env(
         {
             "TL_ROUTER": args.router,
             "TL_ROUTER_LISTEN": args.router,
-            "TL_OUT": args.out,
+            "TL_OUT": str(out),
             "TL_SCENARIO": args.scenario,
             "TL_MODE": args.mode,
             "TL_WAIT_FOR_START": "false",
@@ -714,7 +740,6 @@ def up_main(args: argparse.Namespace) -> int:
     except SettingsError as exc:
         print(f"telelocomotion up: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_run_record(out, plan, args.mode, scenario=args.scenario, kind="up", pilot=args.pilot)
     stack = Stack(env, out / "logs", bound_to_launcher=False)

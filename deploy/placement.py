@@ -8,6 +8,9 @@
   inside a side (RobotState and MotorCommand, HumanState and HapticCommand) go through
   the process's LocalBus instead of Zenoh; Reference and RobotState still cross between
   the sides on Zenoh, as they would between two hosts.
+- ``single``: sim, controller, hmi_gateway and reference in one process (``stack``): every
+  edge between them on the LocalBus, one interpreter (one GIL) for the four loops; the
+  pilot, the recorder and the router apart as in ``sides``.
 
 The graph, the keys and the configs do not change with the placement: the same seed gives
 the same MotorCommand stream in lockstep under each (tests/test_placement.py).
@@ -28,6 +31,7 @@ PLACEMENTS: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
         ("robot_side", ("sim", "controller")),
         ("hmi_side", ("hmi_gateway", "reference")),
     ),
+    "single": (("stack", ("sim", "controller", "hmi_gateway", "reference")),),
 }
 
 

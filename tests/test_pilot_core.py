@@ -132,15 +132,23 @@ def test_velocity_tracking_alone_period_swing_height_and_lean_match_settings() -
         assert peaks.max() <= g.swing_height[1] + 0.003
         assert peaks.mean() == pytest.approx(np.mean(g.swing_height), abs=0.006)
         assert peaks.std() > 0.005  # the height varies step to step
-    # lean: mean x_H over the second half of each segment = the mapping for its speed
+    # lean: mean x_H over the second half of each segment = the mapping for its speed, up to
+    # the preview before the next segment (the pilot starts leaning for it then)
     x_h = np.array([s.com_pos[0] for s in states])
     events = [e for o in outs for e in o.events]
+    preview = sc.pilot.preview_s
     for a, b in itertools.pairwise(events):
-        i0, i1 = round((a.t0 + b.t0) / 2 / DT), round(b.t0 / DT)
+        i0, i1 = round((a.t0 + b.t0) / 2 / DT), round((b.t0 - preview) / DT)
         if i1 - i0 < 500:
             continue
         want = core.mapping.lean_for(a.target_mps)
         assert x_h[i0:i1].mean() == pytest.approx(want, abs=0.012), a
+    # it sees the speed change from 0.1 to 0.2 m/s coming: over the last half preview before
+    # it the pilot has gone more than half way from the 0.1 m/s lean to the 0.2 m/s one
+    slow, fast = events[1], events[2]
+    i0, i1 = round((fast.t0 - preview / 2) / DT), round(fast.t0 / DT)
+    lean_slow, lean_fast = (core.mapping.lean_for(e.target_mps) for e in (slow, fast))
+    assert x_h[i0:i1].mean() - lean_slow > 0.5 * (lean_fast - lean_slow)
     # 0.1, 0.2, 0.3 m/s need leans about 8, 16, 25 cm
     assert core.mapping.lean_for(0.3) == pytest.approx(3 * core.mapping.lean_for(0.1))
     assert 0.2 < core.mapping.lean_for(0.3) < 0.3

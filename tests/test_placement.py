@@ -68,7 +68,7 @@ def test_sides_puts_each_side_in_one_group_process_and_keeps_every_service() -> 
 
 
 def test_an_unknown_placement_is_a_settings_error_naming_the_allowed() -> None:
-    with pytest.raises(SettingsError, match="allowed values: split, sides"):
+    with pytest.raises(SettingsError, match="allowed values: split, sides, single"):
         plan_stack(compose_env(ENV, base={}), {"pilot"}, placement="everywhere")
     with pytest.raises(PlacementError, match="allowed values"):
         place([], "x")
@@ -160,17 +160,25 @@ def _motor_commands(placement: str, out: Path) -> dict[int, list[float]]:
     return cmds
 
 
+@pytest.fixture(scope="module")
+def split_commands(tmp_path_factory) -> dict:
+    return _motor_commands("split", tmp_path_factory.mktemp("split"))
+
+
 @pytest.mark.slow
-@pytest.mark.timeout(400)
-def test_lockstep_motor_commands_are_bit_identical_split_and_sides(tmp_path) -> None:
-    split = _motor_commands("split", tmp_path / "split")
-    sides = _motor_commands("sides", tmp_path / "sides")
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("placement", ["sides", "single"])
+def test_lockstep_motor_commands_are_bit_identical_split_and_grouped(
+    tmp_path, placement, split_commands
+) -> None:
+    split = split_commands
+    grouped = _motor_commands(placement, tmp_path / placement)
     assert len(split) > 3500, len(split)
     # up to the scenario's end: after it the launcher stops the stack, and which service
     # stops first (the controller then holds its last Reference) is the OS's choice
-    common_ticks = sorted(k for k in set(split) & set(sides) if k <= 4000)
+    common_ticks = sorted(k for k in set(split) & set(grouped) if k <= 4000)
     assert len(common_ticks) == 4001
-    differ = [k for k in common_ticks if split[k] != sides[k]]
+    differ = [k for k in common_ticks if split[k] != grouped[k]]
     assert not differ, f"{len(differ)} ticks differ, first {differ[:5]}"
     assert any(any(abs(x) > 0.5 for x in split[k]) for k in common_ticks)  # not a null stream
-    print(f"{len(common_ticks)} MotorCommands equal under split and sides", file=sys.stderr)
+    print(f"{len(common_ticks)} MotorCommands equal under split and {placement}", file=sys.stderr)

@@ -53,5 +53,5 @@ def test_run_from_a_folder_without_a_record_fails_in_one_line(tmp_path) -> None:
     p = _run("--from", str(tmp_path), "--out", str(tmp_path / "x"))
     assert p.returncode == 2
     assert "not a run record" in p.stderr and "Traceback" not in p.stderr
-    p = _run("--from", str(tmp_path))
-    assert p.returncode == 2 and "give --out" in p.stderr
+    p = _run("--from", str(tmp_path))  # without --out: a new folder, but no record to read
+    assert p.returncode == 2 and "not a run record" in p.stderr
