@@ -73,7 +73,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SystemExit as exc:
             return int(exc.code or 0)
         return 0
-    return handlers[args.command](args)
+    try:
+        return handlers[args.command](args)
+    except USER_ERRORS as exc:
+        # what a user can fix (a name, a path, a stack that is not up): one line, no trace
+        print(f"telelocomotion {args.command}: {_one_line(exc)}", file=sys.stderr)
+        return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if type(exc).__name__ == "ZError":  # zenoh's message ends with its source location
+        text = text.split(" at /", 1)[0]
+        if "Unable to connect" in text:
+            text += " (is a stack up? `telelocomotion up`, or pass its router endpoint)"
+    return text
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    import zenoh
+
+    from common.config import ConfigError
+
+    return (ConfigError, FileNotFoundError, NotADirectoryError, zenoh.ZError)
+
+
+USER_ERRORS = _user_errors()
 
 
 if __name__ == "__main__":

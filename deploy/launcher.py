@@ -323,11 +323,15 @@ def write_run_record(
     (out / "run.json").write_text(json.dumps(record, indent=1))
 
 
-def _keep_scenario(scenario: str, out: Path) -> None:
-    """The scenario file beside the run's record (``run --from`` runs that copy)."""
+def _scenario_file(scenario: str) -> Path:
+    """The scenario's file; ConfigError (naming the known ones) before anything is written."""
     from services.pilot.scenario import load_scenario
 
-    src = Path(load_scenario(scenario).path)
+    return Path(load_scenario(scenario).path)
+
+
+def _keep_scenario(src: Path, out: Path) -> None:
+    """The scenario file beside the run's record (``run --from`` runs that copy)."""
     if src.resolve() != (out / "scenario.toml").resolve():
         (out / "scenario.toml").write_text(src.read_text())
 
@@ -489,11 +493,12 @@ def run_stack(
         }
     )
     plan = plan_stack(env, {"pilot"}, sets, config_file, placement)  # SettingsError: nothing
+    scenario_file = _scenario_file(scenario)  # ConfigError: nothing written either
     specs = plan.specs
     out.mkdir(parents=True, exist_ok=True)
     write_run_record(out, plan, mode, command, scenario=scenario, kind="run",
                      engage_at_s=engage_at_s)  # fmt: skip
-    _keep_scenario(scenario, out)
+    _keep_scenario(scenario_file, out)
     if header:
         print(header, flush=True)
     scheduling = rt_scheduling(plan.configs["recorder"].timing.rt_priority, "launcher")
