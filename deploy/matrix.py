@@ -188,6 +188,7 @@ def run_realtime(task: Task) -> dict[str, Any]:
         "x_end_m": m.get("final_x_m", 0.0),
         "walked_m": m.get("max_forward_m", 0.0) + m.get("max_backward_m", 0.0),
         "target_end_m": TargetTrajectory(load_scenario(task.scenario)).end_x,
+        "stop_overshoot_m": m.get("stop_overshoot_m"),
         "touchdown_sync_ms": m.get("touchdown_sync_ms", {}),
         "dcm_err_rms": m.get("dcm_error_rms", {}),
         "ticks_missed_share": m.get("sim_ticks_missed_share"),

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 from collections.abc import Mapping
@@ -117,6 +118,7 @@ def compute_metrics(
             fell=any(e["kind"] == "fall" for e in events),
         )
     m["segments"] = _segments(events, robot)
+    m["stop_overshoot_m"] = _stop_overshoot(m["segments"], robot)
     m["dcm_error_rms"] = _dcm_errors(robot, ref, h_r, w_r)
     m["touchdown_sync_ms"] = _touchdown_sync(events)
     if haptic is not None and len(haptic):
@@ -142,6 +144,10 @@ def compute_metrics(
     return m, series
 
 
+def _m_or_dash(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f} m"
+
+
 def _pcts(v: np.ndarray) -> dict[str, float]:
     return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))}
 
@@ -158,6 +164,8 @@ def _segments(events: list[dict[str, Any]], robot: Series | None) -> list[dict[s
         t0 = e["tick"] * DT
         t1 = marks[i + 1]["tick"] * DT if i + 1 < len(marks) else None
         seg: dict[str, Any] = {"target_mps": float(target), "t0": t0, "t1": t1}
+        if "target_x" in e["payload"]:
+            seg["target_x"] = float(e["payload"]["target_x"])
         if robot is not None and len(robot) and t1 is not None and t1 > t0:
             x = robot["com_pos"][:, 0]
             # The robot needs a couple of steps to reach each speed (deadbeat: two steps),
@@ -168,6 +176,27 @@ def _segments(events: list[dict[str, Any]], robot: Series | None) -> list[dict[s
             seg["mean_from"] = a
         segs.append(seg)
     return segs
+
+
+def _stop_overshoot(segments: list[dict[str, Any]], robot: Series | None) -> float | None:
+    """How far the robot went past the target's last stop, in the direction the target was
+    moving, after it stopped [m] (None: no moving segment followed by another, no robot)."""
+    if robot is None or not len(robot):
+        return None
+    ends = [
+        (seg, nxt)
+        for seg, nxt in itertools.pairwise(segments)
+        if seg["target_mps"] != 0.0 and seg["t1"] is not None and "target_x" in nxt
+    ]
+    if not ends:
+        return None
+    seg, nxt = ends[-1]
+    after = robot.t >= seg["t1"]
+    if not after.any():
+        return None
+    x = robot["com_pos"][:, 0] - robot["com_pos"][0, 0]
+    direction = math.copysign(1.0, seg["target_mps"])
+    return max(0.0, float(np.max(direction * (x[after] - nxt["target_x"]))))
 
 
 def _dcm_errors(robot: Series | None, ref: Series | None, h: float, w: float) -> dict[str, float]:
@@ -485,6 +514,7 @@ def _markdown(m: dict[str, Any], figures: list[str]) -> str:
         f"| distance walked (signed, CoM x) | {m['distance_x_m']:+.2f} m |",
         f"| max backward / max forward | {m['max_backward_m']:.2f} m / "
         f"{m.get('max_forward_m', 0.0):.2f} m |",
+        f"| past the target's last stop | {_m_or_dash(m.get('stop_overshoot_m'))} |",
         f"| fell | {m['fell']} |",
         f"| min torso height | {m['min_torso_height_m']:.3f} m |",
         f"| normalised DCM error RMS (sag / front) | {m['dcm_error_rms']['sagittal']:.4f} / "

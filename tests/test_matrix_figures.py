@@ -36,3 +36,26 @@ def test_overshoot_of_a_backward_then_forward_scenario_is_forward() -> None:
     x = np.where(t >= t_stop + 0.5, 0.05, -0.5)
     assert stop_overshoot(target, t, x) == pytest.approx(0.05, abs=1e-9)
     assert stop_overshoot(target, t, x - 0.1) == 0.0  # it stopped 5 cm short
+
+
+def test_the_report_finds_the_same_overshoot_from_the_recorded_segments() -> None:
+    from deploy.report import _stop_overshoot
+
+    class _Robot(dict):  # the two things the report reads of a Series: t and com_pos
+        def __init__(self, t: np.ndarray, x: np.ndarray) -> None:
+            super().__init__(com_pos=np.stack([x, 0 * x, 0 * x], axis=1))
+            self.t = t
+
+        def __len__(self) -> int:
+            return len(self.t)
+
+    t = _trace(12.0)
+    x = 1.0 + np.where(t < 9.0, 0.3 * np.clip(t - 3.0, 0.0, None), 2.0)  # starts at x 1.0
+    x[np.searchsorted(t, 10.2)] = 1.0 + 2.07  # 7 cm past the stop at 2.0, after it
+    segments = [
+        {"target_mps": 0.0, "t0": 0.0, "t1": 3.0, "target_x": 0.0},
+        {"target_mps": 0.3, "t0": 3.0, "t1": 9.667, "target_x": 0.0},
+        {"target_mps": 0.0, "t0": 9.667, "t1": None, "target_x": 2.0},
+    ]
+    assert _stop_overshoot(segments, _Robot(t, x)) == pytest.approx(0.07, abs=1e-9)
+    assert _stop_overshoot(segments[:2], _Robot(t, x)) is None  # no segment after the stop

@@ -55,7 +55,7 @@ def test_realtime_velocity_tracking(tmp_path) -> None:
     # by at most 0.10 m: docs/results.md); the pilot aims at the target, so where the
     # robot comes to rest is 6.0 m give or take the pilot's own error
     assert m["max_forward_m"] >= 6.0
-    assert m["max_forward_m"] <= 6.10
+    assert m["stop_overshoot_m"] <= 0.10
     assert abs(m["distance_x_m"] - 6.0) <= 0.10
     assert len(m["segments"]) == 5
     for seg in m["segments"]:  # every segment, the final stop too

@@ -142,10 +142,40 @@ def test_disengage_returns_to_standing_within_three_footfalls():
     assert touchdowns <= 3
     assert core.engagement.state == STANDBY
     assert not step_starts(outs[rest:])  # the pilot steps on; the robot stands
+    # held where the robot stands (inside its feet), not where the walking Reference went:
+    # this scripted robot never moves, and the Reference has walked away from its feet
     held = outs[-1].reference.com_pos[:2]
-    assert held == pytest.approx(outs[rest - 1].reference.com_pos[:2], abs=1e-9)
+    assert held == pytest.approx(standing_robot(0).com_pos[:2], abs=1e-9)
 
 
 def test_engage_config_is_validated():
     with pytest.raises(ConfigError, match=r"engage\.min_dsp_s"):
         load(ReferenceConfig, overrides=["engage.min_dsp_s=-1"], env={})
+
+
+def test_the_held_standing_point_is_where_the_robot_stands_inside_its_feet():
+    # the two-host run that fell: standing over its front (left) foot, feet staggered 15 cm,
+    # disengaged; the last Reference's CoM, 12 cm behind, lay outside the feet's polygon
+    from services.reference.support import SupportPolygon, foot_points, inside
+
+    feet = np.array([[4.093, 0.124, 0.0], [3.944, -0.096, 0.0]])
+    dh = ReferenceConfig().dsp_hold
+    polygon = SupportPolygon(
+        [foot_points((f[0], f[1]), 0.0, dh.foot_half_length) for f in feet], dh.polygon_margin
+    )
+    last = (3.979, 0.091)
+    assert not inside(polygon.raw, last)
+
+    def held_for(com_xy) -> tuple[float, float]:
+        core = ReferenceCore(ReferenceConfig())
+        robot = RobotState(tick=0, com_pos=np.array([*com_xy, 0.585]), com_vel=np.zeros(3),
+                           foot_pos=feet)  # fmt: skip
+        core.step(ScriptedPilot(x_h=0.0).state(0), robot, 0, 0.0)
+        return core._standing_point(last)
+
+    # standing inside its shrunk polygon: held right there (no shift on disengage)
+    assert held_for((4.05, 0.02)) == pytest.approx((4.05, 0.02))
+    # over the front foot, past the shrunk edge: moved just inside it, toward the centre
+    held = held_for((4.098, 0.091))
+    assert inside(polygon.shrunk, held, 1e-9)
+    assert np.hypot(held[0] - 4.098, held[1] - 0.091) < 0.05

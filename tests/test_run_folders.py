@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from deploy.launcher import new_run_folder, point_latest
+from tests.scenarios import short_step_in_place
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,9 +42,7 @@ def test_latest_is_a_relative_link_moved_to_the_newest(tmp_path) -> None:
 def test_a_relative_out_is_the_callers_and_holds_the_whole_run(tmp_path) -> None:
     # before, a relative --out from another directory split the run in two: the report in
     # the caller's directory, the recording under the repository (the services' cwd)
-    scenario = tmp_path / "short.toml"
-    text = (ROOT / "services/pilot/scenarios/step-in-place.toml").read_text()
-    scenario.write_text(text.replace("15.0", "2.0"))
+    scenario = short_step_in_place(tmp_path, 2.0)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cmd = [sys.executable, "-m", "deploy.cli", "run", "--quiet", "--scenario", str(scenario),
            "--out", "here/run"]  # fmt: skip

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from common.recording import read_records
+from tests.scenarios import short_step_in_place
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,9 +32,7 @@ def _commands(folder: Path) -> dict[int, list[float]]:
 @pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_a_run_folder_runs_again_to_the_same_motor_commands(tmp_path) -> None:
-    scenario = tmp_path / "short.toml"
-    text = (ROOT / "services/pilot/scenarios/step-in-place.toml").read_text()
-    scenario.write_text(text.replace("15.0", "3.0"))
+    scenario = short_step_in_place(tmp_path, 3.0)
     first, again = tmp_path / "first", tmp_path / "again"
     p = _run("--scenario", str(scenario), "--out", str(first), "--set", "all.record.every=1",
              "--set", "pilot.seed=7")  # fmt: skip

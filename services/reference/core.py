@@ -183,7 +183,7 @@ class ReferenceCore:
         out = self._walk(fresh, tick, t, events)
         if eng.state == DISENGAGING and out.reference.flags & ReferenceFlags.STANDSTILL:
             eng.at_rest()
-            self.standby.hold_at(out.reference.com_pos)
+            self.standby.hold_at(self._standing_point(out.reference.com_pos))
             out.events.append(("engage", {"state": eng.state}))
         return out
 
@@ -589,6 +589,18 @@ class ReferenceCore:
         out = ((y - oy) / sc.length, yd / sc.velocity)
         self.prev_y = out
         return out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale
+
+    def _standing_point(self, com) -> tuple[float, float]:
+        """Where the robot is held standing once it has come to rest: where it stands (its
+        CoM; ``com``, the last Reference's, without a robot state), moved into its feet's
+        polygon shrunk by dsp_hold.polygon_margin, toward the polygon's centre. The last
+        Reference of a disengage can lie 12 cm from the robot and outside its feet (two-host
+        test: the robot, standing over its front foot, fell toward it)."""
+        if self.robot is None:
+            return float(com[0]), float(com[1])
+        point = (float(self._r_com[0]), float(self._r_com[1]))
+        support = self._support_now(self.cfg.dsp_hold.polygon_margin)
+        return support.rest(point) if support.ok else point
 
     def _support_now(self, margin: float) -> SupportPolygon:
         dh, feet, quat = self.cfg.dsp_hold, self._r_feet, self.robot.foot_quat
