@@ -75,19 +75,15 @@ def stop_overshoot(target: Any, t: Any, x: Any) -> float | None:
     was moving, after it stopped (None: the target never moves or the run ended before).
     ``target``: services.pilot.scenario.TargetTrajectory; ``t``, ``x``: per tick (CoM x
     relative to the start; the pilot places the target on the robot's first tick)."""
-    import numpy as np
+    from deploy.report import past_stop
 
     moving = [i for i, seg in enumerate(target.scenario.segments) if seg.speed != 0.0]
     if not moving:
         return None
     last = moving[-1]
-    direction = math.copysign(1.0, target.scenario.segments[last].speed)
     t_stop = target.starts[last + 1][0] if last + 1 < len(target.starts) else target.end_t
-    after = np.asarray(t) >= t_stop
-    if not after.any():
-        return None
-    stop_x = target.at(t_stop)[0]
-    return max(0.0, float(np.max(direction * (np.asarray(x)[after] - stop_x))))
+    speed = target.scenario.segments[last].speed
+    return past_stop(t, x, t_stop, target.at(t_stop)[0], speed)
 
 
 def run_lockstep(task: Task) -> dict[str, Any]:

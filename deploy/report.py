@@ -191,12 +191,18 @@ def _stop_overshoot(segments: list[dict[str, Any]], robot: Series | None) -> flo
     if not ends:
         return None
     seg, nxt = ends[-1]
-    after = robot.t >= seg["t1"]
+    x = robot["com_pos"][:, 0] - robot["com_pos"][0, 0]
+    return past_stop(robot.t, x, seg["t1"], nxt["target_x"], seg["target_mps"])
+
+
+def past_stop(t: Any, x: Any, t_stop: float, stop_x: float, speed: float) -> float | None:
+    """The farthest ``x`` (per sample at times ``t``) went past ``stop_x`` after ``t_stop``,
+    in the direction of ``speed`` (the target's before it stopped) [m]; None: no sample."""
+    after = np.asarray(t) >= t_stop
     if not after.any():
         return None
-    x = robot["com_pos"][:, 0] - robot["com_pos"][0, 0]
-    direction = math.copysign(1.0, seg["target_mps"])
-    return max(0.0, float(np.max(direction * (x[after] - nxt["target_x"]))))
+    direction = math.copysign(1.0, speed)
+    return max(0.0, float(np.max(direction * (np.asarray(x)[after] - stop_x))))
 
 
 def _dcm_errors(robot: Series | None, ref: Series | None, h: float, w: float) -> dict[str, float]:

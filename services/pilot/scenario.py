@@ -40,8 +40,8 @@ class PilotSpec:
     k_vel: float = 0.0  # robot speed asked per m/s of target speed error [-]
     v_max: float = 0.4  # largest robot speed the pilot asks for [m/s]
     # how far ahead the pilot aims: the target preview_s later against where the robot
-    # will be by then at its present speed (a tracking human anticipates a stop it sees
-    # coming); 0: the target as seen now
+    # will be by then at the target's present pace (a tracking human anticipates a stop it
+    # sees coming); 0: the target as seen now
     preview_s: float = 0.8
 
 
