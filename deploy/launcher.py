@@ -39,6 +39,7 @@ CLOCK_SOURCES = ("sim", "pilot")
 # Stop order: the human side and the controllers first, the recorder after them so it
 # keeps the last events, the router last.
 DEFAULT_PLACEMENT = "sides"  # docs/architecture.md, "Placements"
+DEFAULT_SCENARIO = "velocity-tracking"
 STOP_WAVES = (
     ("pilot", "hmi_gateway", "reference", "controller", "sim", "hmi_side", "robot_side", "stack"),
     ("recorder",),
@@ -330,6 +331,14 @@ def _scenario_file(scenario: str) -> Path:
     return Path(load_scenario(scenario).path)
 
 
+def auto_wall_limit(scenario_file: Path) -> float:
+    """``--timeout 0``: a wall-clock limit well past the scenario's end even at a fifth of
+    real time, so a run whose end never arrives fails instead of waiting an hour."""
+    from services.pilot.scenario import TargetTrajectory, load_scenario
+
+    return 120.0 + 5.0 * TargetTrajectory(load_scenario(str(scenario_file))).end_t
+
+
 def _keep_scenario(src: Path, out: Path) -> None:
     """The scenario file beside the run's record (``run --from`` runs that copy)."""
     if src.resolve() != (out / "scenario.toml").resolve():
@@ -382,7 +391,7 @@ def add_settings_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--placement",
-        default=DEFAULT_PLACEMENT,
+        default=None,  # None: DEFAULT_PLACEMENT, or what `run --from` recorded
         choices=sorted(placement_mod.PLACEMENTS),
         help="which services share a process (deploy/placement.py): split = one each, "
         f"sides = the robot side and the HMI side each in one (default {DEFAULT_PLACEMENT})",
@@ -393,8 +402,9 @@ def add_settings_arguments(p: argparse.ArgumentParser) -> None:
 # run
 # ----------------------------------------------------------------------------------------
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="velocity-tracking", help="pilot scenario name or file")
-    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    # None: the default, or (with --from) what the earlier run used; a flag given wins
+    p.add_argument("--scenario", default=None, help="pilot scenario name or file")
+    p.add_argument("--mode", choices=["lockstep", "realtime"], default=None)
     p.add_argument(
         "--out", help="run folder (default: a new runs/<scenario>-<time>/, runs/latest links it)"
     )
@@ -417,7 +427,8 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         dest="from_run",
         metavar="FOLDER",
         help="run again what the run folder FOLDER ran (its scenario file, mode, placement, "
-        "engage time and settings; --set adds to them); needs --out",
+        "engage time and settings; --scenario, --mode, --placement given override them, --set "
+        "adds to them)",
     )
     add_settings_arguments(p)
 
@@ -547,7 +558,7 @@ def run_stack(
         x0: float | None = None
         last_print = 0.0
         done_at: float | None = None
-        limit = timeout if timeout > 0 else 3600.0
+        limit = timeout if timeout > 0 else auto_wall_limit(scenario_file)
         while True:
             if stop.is_set():
                 reason = "interrupted"
@@ -647,12 +658,15 @@ def run_main(args: argparse.Namespace) -> int:
         if again["git_commit"] and commit and again["git_commit"] != commit:
             print(f"telelocomotion run --from: recorded at commit {again['git_commit'][:12]}, "
                   f"this is {commit[:12]}: defaults may differ", file=sys.stderr)  # fmt: skip
-        args.scenario, args.mode, args.placement = (
-            again["scenario"], again["mode"], again["placement"]
-        )  # fmt: skip
+        args.scenario = args.scenario or again["scenario"]
+        args.mode = args.mode or again["mode"]
+        args.placement = args.placement or again["placement"]
         args.sets = [*again["sets"], *args.sets]
         args.no_engage = again["engage_at_s"] is None
         args.engage_at = again["engage_at_s"] or 0.0
+    args.scenario = args.scenario or DEFAULT_SCENARIO
+    args.mode = args.mode or "lockstep"
+    args.placement = args.placement or DEFAULT_PLACEMENT
     # --out is the caller's path (resolved against the caller's working directory: the
     # services run in the repository); without it each run gets a folder of its own
     out = Path(args.out).expanduser().resolve() if args.out else new_run_folder(args.scenario)
@@ -728,6 +742,7 @@ def up_main(args: argparse.Namespace) -> int:
         print(f"a stack is already up ({STACK_FILE}); `telelocomotion down` first", file=sys.stderr)
         return 1
     out = Path(args.out).expanduser().resolve()  # the caller's, not the services' cwd
+    args.placement = args.placement or DEFAULT_PLACEMENT
     env = compose_env(
         {
             "TL_ROUTER": args.router,

@@ -154,3 +154,42 @@ def test_scenario_done_then_keeps_standing_and_sending(make_cfg, tmp_path) -> No
     done = next(e for e in events if e.kind == "scenario" and e.payload["state"] == "done")
     assert done.payload["target_x"] == pytest.approx(0.02)
     assert done.tick < 400 and len(humans) >= 600 and pilot.core.done
+
+
+def test_realtime_scenario_end_is_published_on_a_missed_tick(
+    make_cfg, tmp_path, monkeypatch
+) -> None:
+    """A loaded machine makes the realtime loop skip ticks; the scenario's events of a
+    skipped tick still go out (the launcher ends a run on the "done" event)."""
+    import services.pilot.node as pilot_node
+
+    class LatePacer(pilot_node.Pacer):
+        def wait(self) -> int:
+            super().wait()
+            return 6  # every period overran by six: 6 of 7 ticks are caught up, not paced
+
+    monkeypatch.setattr(pilot_node, "Pacer", LatePacer)
+    short = tmp_path / "short.toml"
+    short.write_text(
+        'name = "short"\n[gait]\nstepping = false\n[[segments]]\nspeed = 0.1\nduration_s = 0.2\n'
+    )
+    session, gateway, pilot, robot = _stack(make_cfg, "realtime", scenario=str(short))
+    events = Subscription(session, gateway.keys.events, Event)
+    robot.start()
+    gateway.start()
+    time.sleep(0.2)
+    pilot.start()
+    deadline = time.monotonic() + 10
+    while not pilot.core.done and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.2)
+    pilot.stop()
+    pilot.join()
+    gateway.stop()
+    gateway.join()
+    robot.stop.set()
+    robot.join(2)
+    got = [e.payload["state"] for e in events.drain() if e.kind == "scenario"]
+    session.close()
+    assert pilot.core.done and pilot.counters["late"] > 0
+    assert got == ["start", "done"]

@@ -46,6 +46,11 @@ def test_a_run_folder_runs_again_to_the_same_motor_commands(tmp_path) -> None:
     ticks = [k for k in sorted(set(a) & set(b)) if k <= 3000]  # up to the scenario's end
     assert len(ticks) == 3001
     assert all(a[k] == b[k] for k in ticks), [k for k in ticks if a[k] != b[k]][:5]
+    # a flag given with --from wins over the record's
+    r = _run("--from", str(first), "--out", str(tmp_path / "rt"), "--mode", "realtime")
+    assert r.returncode == 0, r.stdout + r.stderr
+    record = json.loads((tmp_path / "rt" / "run.json").read_text())
+    assert record["mode"] == "realtime" and "pilot.seed=7" in record["settings"]
 
 
 def test_run_from_a_folder_without_a_record_fails_in_one_line(tmp_path) -> None:

@@ -18,7 +18,7 @@ from common.hmi_wire import Codec, WireError
 from common.messages import RobotState
 from common.node import LockstepTimeout, Node, Pacer
 from services.pilot.config import PilotConfig
-from services.pilot.core import PilotCore, lean_mapping
+from services.pilot.core import PilotCore, PilotOutput, lean_mapping
 from services.pilot.human import HumanParams
 from services.pilot.resolve import resolve
 from services.pilot.scenario import load_scenario
@@ -143,6 +143,11 @@ class PilotNode(Node):
 
     # -- one tick -----------------------------------------------------------------------
     def _step(self, tick: int, robot: RobotState | None) -> bytes:
+        return self.codec.encode_state(self._advance(tick, robot).sample)
+
+    def _advance(self, tick: int, robot: RobotState | None) -> PilotOutput:
+        """One tick of the body and the scenario, its events published (a tick the loop
+        missed too: the scenario's end must never be lost, the launcher waits for it)."""
         rx = float(robot.com_pos[0]) if robot is not None else None
         rv = float(robot.com_vel[0]) if robot is not None else None
         out = self.core.step(tick, self.force, rx, rv)
@@ -153,7 +158,7 @@ class PilotNode(Node):
         for ev in out.events:
             self.event("scenario", tick=tick, t=tick * self.cfg.timing.dt,
                        scenario=self.core.scenario.name, **ev.payload())  # fmt: skip
-        return self.codec.encode_state(out.sample)
+        return out
 
     def _robot_view(self, tick: int) -> RobotState | None:
         """Lockstep: the newest robot state the pilot sees at ``tick`` (held between copies)."""
@@ -217,8 +222,7 @@ class PilotNode(Node):
             if missed:
                 self.count("late", missed)
                 for j in range(missed):  # keep the body on the wall clock
-                    self.core.step(self.tick + 1 + j, self.force, None if robot is None else
-                                   float(robot.com_pos[0]))  # fmt: skip
+                    self._advance(self.tick + 1 + j, robot)
             self.tick += 1 + missed
 
     def handle_control(self, op: str, args: dict) -> dict:
