@@ -105,6 +105,11 @@ class RobotConstants:
     shank: float = 0.26
     max_step: float = 0.5
     foot_width: float = 0.252  # distance between the hip roll axes (2 x 0.126)
+    # the lateral distance between the feet the robot steps within: the reference plans
+    # its footholds inside it and the controller clamps to it (one owner: a planner that
+    # asks for less than the controller gives plans an orbit the robot never walks)
+    min_foot_width: float = 0.12
+    max_foot_width: float = 0.40
     friction: float = 1.0
 
 

@@ -90,10 +90,19 @@ def reset_d2s(x: float, xd: float, step_length: float) -> tuple[float, float]:
 
 
 # -- step-to-step dynamics ----------------------------------------------------------------
-def s2s_matrices(omega: float, t_ssp: float, t_dsp: float) -> tuple[np.ndarray, np.ndarray]:
+def dsp_matrix(t_dsp: float, speed_ratio: float = 1.0) -> np.ndarray:
+    """The DSP flow as a matrix. Eq. 3b's constant velocity at ``speed_ratio`` 1; below 1,
+    a DSP whose velocity falls linearly to speed_ratio times its start (a robot that brakes
+    in double support, docs/reference.md "Why the robot steps wider")."""  # Eq. 3b
+    return np.array([[1.0, 0.5 * (1.0 + speed_ratio) * t_dsp], [0.0, speed_ratio]])
+
+
+def s2s_matrices(
+    omega: float, t_ssp: float, t_dsp: float, speed_ratio: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """A, B of x_{k+1} = A x_k + B u_k on the pre-impact state."""  # Eq. 5
     phi = ssp_matrix(omega, t_ssp)
-    A = phi @ np.array([[1.0, t_dsp], [0.0, 1.0]])
+    A = phi @ dsp_matrix(t_dsp, speed_ratio)
     B = -phi[:, 0].copy()
     return A, B
 
@@ -156,9 +165,14 @@ def p1_xh_for_speed(v: float, omega: float, t_ssp: float, t_dsp: float) -> float
 
 
 # -- deadbeat step controller -------------------------------------------------------------
-def deadbeat_gain(omega: float, t_ssp: float, t_dsp: float) -> tuple[float, float]:
+def deadbeat_gain(
+    omega: float, t_ssp: float, t_dsp: float, speed_ratio: float = 1.0
+) -> tuple[float, float]:
     """K = [1, T_DSP + coth(omega T_SSP) / omega]: A + B K is nilpotent (A+BK)^2 = 0."""  # Eq. 6
-    return 1.0, t_dsp + 1.0 / (omega * math.tanh(omega * t_ssp))
+    # with a braking DSP (dsp_matrix, ratio b): det = 0 needs k1 = 1, trace = 0 gives
+    # k2 = (1 + b) T_DSP / 2 + b coth(omega T_SSP) / omega (b = 1: Eq. 6)
+    b = speed_ratio
+    return 1.0, 0.5 * (1.0 + b) * t_dsp + b / (omega * math.tanh(omega * t_ssp))
 
 
 def deadbeat_step(
@@ -192,7 +206,12 @@ def hlip_step(
 
 # -- frontal plane: P2 orbit of stepping in place -----------------------------------------
 def p2_orbit(
-    omega: float, t_ssp: float, t_dsp: float, step_width: float, stance_side: int = LEFT
+    omega: float,
+    t_ssp: float,
+    t_dsp: float,
+    step_width: float,
+    stance_side: int = LEFT,
+    speed_ratio: float = 1.0,
 ) -> tuple[float, float]:
     """Pre-impact lateral state (y*, yd*) of the symmetric P2 orbit of stepping in place.
 
@@ -201,11 +220,26 @@ def p2_orbit(
     to the other side lands on the mirrored state: -y* = y* + T_DSP yd* + step_width
     (left stance, next foot at -width). Returned for ``stance_side`` (left: y* < 0, the
     CoM is inside, to the right of the left foot; right: the mirror image).
+
+    With a braking DSP (``speed_ratio`` b < 1, ``dsp_matrix``) the SSP is no longer
+    symmetric in time: the orbit is the fixed point z = Phi (-D z - w e1), mirrored, i.e.
+    (I + Phi D) z = -w Phi e1, solved in closed form (2 x 2).
     """
-    sigma2 = orbital_slope_p2(omega, t_ssp)
-    y_left = -step_width / (2.0 + t_dsp * sigma2)
     sign = 1.0 if stance_side == LEFT else -1.0
-    return sign * y_left, sign * sigma2 * y_left
+    if speed_ratio == 1.0:
+        sigma2 = orbital_slope_p2(omega, t_ssp)
+        y_left = -step_width / (2.0 + t_dsp * sigma2)
+        return sign * y_left, sign * sigma2 * y_left
+    b = speed_ratio
+    ch, sh = math.cosh(omega * t_ssp), math.sinh(omega * t_ssp)
+    t_d = 0.5 * (1.0 + b) * t_dsp
+    m11, m12 = 1.0 + ch, ch * t_d + b * sh / omega
+    m21, m22 = omega * sh, 1.0 + omega * sh * t_d + b * ch
+    r1, r2 = -step_width * ch, -step_width * omega * sh
+    det = m11 * m22 - m12 * m21
+    y_left = (r1 * m22 - m12 * r2) / det
+    yd_left = (m11 * r2 - m21 * r1) / det
+    return sign * y_left, sign * yd_left
 
 
 def p2_step(
@@ -217,6 +251,7 @@ def p2_step(
     t_dsp: float,
     step_width: float,
     gain: float = 1.0,
+    speed_ratio: float = 1.0,
 ) -> float:
     """Lateral step (next foot y relative to the stance foot) for the P2 in-place orbit.
 
@@ -224,10 +259,11 @@ def p2_step(
     (the paper's rule; ``gain`` = 0). Plus ``gain`` times the deadbeat correction K e on
     the pre-impact error to the P2 orbit: with gain 1 the error is gone in two steps,
     because the error dynamics e_{k+1} = (A + B K) e_k are the same as in Eq. 6.
+    ``speed_ratio``: the DSP's model (``dsp_matrix``), for the orbit and the gain.
     """  # Eq. 6 (frontal)
-    y_star, yd_star = p2_orbit(omega, t_ssp, t_dsp, step_width, stance_side)
+    y_star, yd_star = p2_orbit(omega, t_ssp, t_dsp, step_width, stance_side, speed_ratio)
     u_nominal = -step_width if stance_side == LEFT else step_width
-    k1, k2 = deadbeat_gain(omega, t_ssp, t_dsp)
+    k1, k2 = deadbeat_gain(omega, t_ssp, t_dsp, speed_ratio)
     return u_nominal + gain * (k1 * (y_minus - y_star) + k2 * (yd_minus - yd_star))
 
 

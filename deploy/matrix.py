@@ -41,6 +41,7 @@ class Task:
     stand_after_s: float = 0.5
     out: str = ""  # run folder (realtime)
     placement: str = "sides"  # realtime: which services share a process (deploy/placement.py)
+    sets: tuple[str, ...] = ()  # SERVICE.KEY=VALUE for every run, after the pilot's own
 
 
 # ----------------------------------------------------------------------------------------
@@ -86,6 +87,17 @@ def stop_overshoot(target: Any, t: Any, x: Any) -> float | None:
     return past_stop(t, x, t_stop, target.at(t_stop)[0], speed)
 
 
+def split_sets(sets: Sequence[str]) -> list[tuple[str, str]]:
+    """``SERVICE.KEY=VALUE`` -> (SERVICE, KEY=VALUE); ValueError naming a malformed one."""
+    out = []
+    for item in sets:
+        svc, dot, setting = item.partition(".")
+        if not dot or "=" not in setting or not svc:
+            raise ValueError(f"--set {item!r}: expected SERVICE.KEY=VALUE")
+        out.append((svc, setting))
+    return out
+
+
 def run_lockstep(task: Task) -> dict[str, Any]:
     """One pilot x scenario in the one-process closed loop: the row of the table."""
     import numpy as np
@@ -98,12 +110,15 @@ def run_lockstep(task: Task) -> dict[str, Any]:
     from services.reference.config import ReferenceConfig
 
     draw = draw_pilot(task.seed)
+    overrides = draw.overrides()
+    for svc, setting in split_sets(task.sets):
+        overrides.setdefault(svc, []).append(setting)
     t0 = time.perf_counter()
     res = run_scenario(
         task.scenario,
         stand_after_s=task.stand_after_s,
         max_s=task.max_s,
-        overrides=draw.overrides(),
+        overrides=overrides,
     )
     wall = time.perf_counter() - t0
     rcfg = load(ReferenceConfig, env={})
@@ -153,6 +168,7 @@ def run_realtime(task: Task) -> dict[str, Any]:
 
     draw = draw_pilot(task.seed)
     sets = [f"{svc}.{o}" for svc, ovs in draw.overrides().items() for o in ovs]
+    sets += task.sets
     out = Path(task.out or "runs/matrix") / f"{Path(task.scenario).stem}-pilot{task.seed}"
     t0 = time.perf_counter()
     res = run_stack(
@@ -234,8 +250,10 @@ def run_matrix(
     out: Path | None = None,
     progress: Callable[[dict[str, Any], int, int], None] | None = None,
     placement: str = "sides",
+    sets: Sequence[str] = (),
 ) -> list[dict[str, Any]]:
-    """Every pilot (seeds 0..pilots-1) x every scenario; rows sorted by seed, then scenario."""
+    """Every pilot (seeds 0..pilots-1) x every scenario; rows sorted by seed, then scenario.
+    ``sets``: SERVICE.KEY=VALUE settings for every run (after the pilot's own)."""
     if mode not in RUNNERS:
         raise ValueError(f"mode {mode!r}; allowed: {', '.join(MODES)}")
     if pilots < 1 or not scenarios:
@@ -244,9 +262,10 @@ def run_matrix(
 
     for name in scenarios:
         load_scenario(name)  # a bad name fails before any run (ConfigError)
+    split_sets(sets)  # ValueError before any run
     order = {name: i for i, name in enumerate(scenarios)}
     tasks = [
-        Task(seed, name, mode, max_s, stand_after_s, str(out or ""), placement)
+        Task(seed, name, mode, max_s, stand_after_s, str(out or ""), placement, tuple(sets))
         for seed in range(pilots)
         for name in scenarios
     ]
@@ -389,6 +408,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=sorted(PLACEMENTS),
         help=f"realtime: which services share a process (default {DEFAULT_PLACEMENT})",
     )
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="SERVICE.KEY=VALUE",
+        help="a setting of one service for every run (repeatable), e.g. "
+        "reference.foothold.dsp_model=measured",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -422,6 +450,7 @@ def main(args: argparse.Namespace) -> int:
             out,
             progress,
             args.placement,
+            args.sets,
         )
     except NotImplementedError as exc:
         print(exc, file=sys.stderr)
@@ -437,6 +466,7 @@ def main(args: argparse.Namespace) -> int:
         "placement": args.placement if args.mode == "realtime" else "one process",
         "max_s": args.max_s,
         "stand_after_s": args.stand_after,
+        "sets": args.sets,
         "wall_s": time.monotonic() - t0,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
     }

@@ -385,3 +385,36 @@ def test_lateral_step_stays_on_the_swing_side_over_a_grid_of_states(stance: int)
                 for gain in (0.0, 0.5, 1.0, 2.0):
                     u = _lateral(float(y), float(yd), stance, width, gain, remaining=0.1)
                     assert lo <= u <= hi, (y, yd, width, gain, u)
+
+
+def test_dsp_speed_ratio_is_the_median_of_the_last_window_within_its_bounds() -> None:
+    from services.reference.foothold import DspSpeedRatio
+    from services.reference.phase import D2S, NONE, S2D
+
+    est = DspSpeedRatio(window=3, bounds=(0.5, 1.2), min_speed=0.03, max_dsp_s=0.2)
+    t = 0.0
+    for start, end in ((0.2, 0.16), (-0.1, -0.07), (0.15, 0.03)):  # 0.8, 0.7, 0.2 -> 0.5
+        assert est.value == 1.0  # Eq. 3b until the window is full
+        est.observe(S2D, start, t)
+        est.observe(NONE, 0.5 * (start + end), t + 0.05)  # ticks inside the DSP: nothing
+        est.observe(D2S, end, t + 0.1)
+        t += 0.4
+    assert est.value == pytest.approx(0.7)
+    est.observe(S2D, 0.01, t)  # too slow to measure: this DSP is not counted
+    est.observe(D2S, 0.5, t + 0.1)
+    est.observe(S2D, 0.2, t + 1.0)  # held 0.3 s (the pilot lingers): not counted
+    est.observe(D2S, 0.02, t + 1.3)
+    est.observe(D2S, 0.1, t + 2.0)  # a lift-off without its touchdown: nothing
+    assert est.value == pytest.approx(0.7)
+    assert list(est.ratios) == pytest.approx([0.8, 0.7, 0.5])
+
+
+def test_lateral_step_with_a_braking_dsp_model_steps_narrower_on_the_same_state() -> None:
+    # the robot's state on the constant-velocity P2 orbit of 0.16 m: with the model of a
+    # DSP that brakes to 0.73, the step is narrower than the H-LIP's (which widens it)
+    from common import lip
+
+    w = math.sqrt(9.81 / 0.58)
+    y, yd = lip.p2_orbit(w, 0.205, 0.165, 0.16, LEFT)
+    args = (y, yd, 0.0, LEFT, w, 0.205, 0.165, 0.10, 1.0, 0.06, 0.40)
+    assert lateral_step(*args, 0.73) > lateral_step(*args)  # both negative: narrower

@@ -197,6 +197,47 @@ def test_p2_step_with_deadbeat_gain_recovers_in_two_steps(dy, dyd):
             assert state == pytest.approx(target, abs=1e-9)
 
 
+def _braking_step(y, yd, u, ratio):
+    """One step on a plant whose DSP brakes (velocity linear to ratio x its start)."""
+    y, yd = y + 0.5 * (1.0 + ratio) * T_DSP * yd - u, ratio * yd
+    return lip.ssp_flow(y, yd, OMEGA_R, T_SSP)
+
+
+def test_braking_dsp_matrix_is_eq_3b_at_ratio_one_and_a_linear_speed_ramp_below():
+    assert lip.dsp_matrix(T_DSP) @ [0.02, 0.3] == pytest.approx(lip.dsp_flow(0.02, 0.3, T_DSP))
+    y, yd = lip.dsp_matrix(0.1, 0.6) @ [0.0, 0.5]  # 0.5 -> 0.3 m/s over 0.1 s: mean 0.4
+    assert (y, yd) == pytest.approx((0.04, 0.3))
+
+
+@pytest.mark.parametrize("ratio", [0.6, 0.8, 1.0, 1.1])
+def test_p2_orbit_and_deadbeat_with_a_braking_dsp(ratio):
+    width = 0.1
+    y, yd = lip.p2_orbit(OMEGA_R, T_SSP, T_DSP, width, lip.LEFT, ratio)
+    # the mirrored fixed point of the braking plant, stepping the width
+    assert _braking_step(y, yd, -width, ratio) == pytest.approx((-y, -yd), abs=1e-12)
+    A, B = lip.s2s_matrices(OMEGA_R, T_SSP, T_DSP, ratio)
+    M = A + np.outer(B, lip.deadbeat_gain(OMEGA_R, T_SSP, T_DSP, ratio))
+    assert np.abs(M @ M).max() < 1e-12  # deadbeat: two steps
+    # from off the orbit the matched model is on it after two steps, at the width
+    state, side = (y + 0.03, yd - 0.2), lip.LEFT
+    for _ in range(2):
+        u = lip.p2_step(*state, side, OMEGA_R, T_SSP, T_DSP, width, 1.0, ratio)
+        state, side = _braking_step(*state, u, ratio), 1 - side
+    assert state == pytest.approx(lip.p2_orbit(OMEGA_R, T_SSP, T_DSP, width, side, ratio))
+    u = lip.p2_step(*state, side, OMEGA_R, T_SSP, T_DSP, width, 1.0, ratio)
+    assert abs(u) == pytest.approx(width)
+
+
+def test_a_constant_velocity_model_on_a_braking_plant_settles_wider():
+    """What the robot did (docs/reference.md, "Why the robot steps wider"): the H-LIP's
+    P2 step on a plant that brakes in DSP settles on a wider orbit."""
+    state, side, ratio = lip.p2_orbit(OMEGA_R, T_SSP, T_DSP, 0.1, lip.LEFT), lip.LEFT, 0.73
+    for _ in range(40):
+        u = lip.p2_step(*state, side, OMEGA_R, T_SSP, T_DSP, 0.1, 1.0)
+        state, side = _braking_step(*state, u, ratio), 1 - side
+    assert abs(u) > 0.13
+
+
 def test_p2_step_gain_zero_is_the_foot_width_rule():
     for side, sign in ((lip.LEFT, -1.0), (lip.RIGHT, 1.0)):
         assert lip.p2_step(0.3, 1.0, side, OMEGA_R, T_SSP, T_DSP, 0.1, gain=0.0) == sign * 0.1

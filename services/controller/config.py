@@ -83,8 +83,10 @@ class SwingConfig:
     # (the robot's own capture point) is clamped toward it (robustness, docs/controller.md).
     max_foothold_offset: float = 0.35  # m
     max_step_length: float = 0.5  # m, DESIGN section 7
-    min_foot_width: float = 0.12  # m, lateral distance between feet never below this
-    max_foot_width: float = 0.45
+    # m, lateral distance between the feet kept within these; None: robot_model's
+    # min_foot_width / max_foot_width, the limits the reference plans within
+    min_foot_width: float | None = None
+    max_foot_width: float | None = None
     touchdown_descent: float = 0.01  # m the foot target sinks below ground at s = 1
     # m/s the foot target moves down at s = 1 (swing.swing_target); 0: it arrives at rest
     touchdown_speed: float = 0.0

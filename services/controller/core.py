@@ -79,6 +79,11 @@ class TickInfo:
 class ControllerCore:
     def __init__(self, cfg: ControllerConfig, robot: RobotModel | None = None) -> None:
         self.cfg = cfg
+        sw, rm = cfg.swing, cfg.robot_model
+        self.width_limits = (
+            rm.min_foot_width if sw.min_foot_width is None else sw.min_foot_width,
+            rm.max_foot_width if sw.max_foot_width is None else sw.max_foot_width,
+        )
         self.robot = robot if robot is not None else load_robot()
         self.dt = cfg.timing.dt
         self.mass = self.robot.mass
@@ -413,7 +418,7 @@ class ControllerCore:
         """Touchdown target (x, y, z): the Reference's foothold made safe.
 
         Clamped (in the heading frame) to a step length <= max_step_length and a lateral
-        distance to the stance foot within [min_foot_width, max_foot_width] on the correct
+        distance to the stance foot within ``width_limits`` (robot_model's) on the correct
         side; if it is farther than max_foothold_offset from the robot's own capture point,
         it is pulled toward it (the robot's measured state wins over a far-off reference).
         """
@@ -441,7 +446,7 @@ class ControllerCore:
         lat = -s * rx + c * ry
         fwd = min(max(fwd, -sc.max_step_length), sc.max_step_length)
         sign = -1.0 if stance == LEFT else 1.0  # the swing foot's side
-        lat_abs = min(max(sign * lat, sc.min_foot_width), sc.max_foot_width)
+        lat_abs = min(max(sign * lat, self.width_limits[0]), self.width_limits[1])
         lat = sign * lat_abs
         z = st.p_start[2] if st is not None else kin.foot_pos[swing, 2]
         return np.array([sx + c * fwd - s * lat, sy + s * fwd + c * lat, z])

@@ -90,8 +90,32 @@ class FootholdConfig:
     # and pushing with its ankles; on line feet the robot cannot, and a foot far ahead of
     # its DCM leaves it in a double support it rolls back out of (docs/reference.md, "Stops")
     max_overstep: float | None = 0.03  # None: as the scaled HWR wants
-    min_width: float = 0.06  # lateral step saturation (no crossing of the feet)
-    max_width: float = 0.40
+    # lateral step saturation (no crossing of the feet); None: robot_model.min_foot_width /
+    # max_foot_width, the controller's clamp too
+    min_width: float | None = None
+    max_width: float | None = None
+    # the double support of the frontal P2 step's model: "constant_velocity" (Eq. 3b, the
+    # H-LIP) or "measured": the robot's own ratio of lateral speed at the end to the start
+    # of each DSP (median of the last dsp_ratio_window, within dsp_ratio_bounds), since the
+    # robot brakes there and a planner that assumes it does not makes it step ever wider
+    # (docs/reference.md, "Why the robot steps wider than the scaled pilot")
+    dsp_model: Literal["constant_velocity", "measured"] = "measured"
+    dsp_ratio_window: int = 16
+    dsp_ratio_bounds: tuple[float, float] = (0.5, 1.2)
+    dsp_ratio_min_speed: float = 0.03  # m/s: a DSP started slower than this is not counted
+    dsp_ratio_max_s: float = 0.2  # s: a longer DSP is a held one, not counted
+
+    def __post_init__(self) -> None:
+        lo, hi = self.dsp_ratio_bounds
+        if not 0.0 < lo <= 1.0 <= hi:
+            raise ConfigError(
+                f"foothold.dsp_ratio_bounds = {self.dsp_ratio_bounds!r}: allowed values: "
+                "(lo, hi) with 0 < lo <= 1 <= hi"
+            )
+        if self.dsp_ratio_window < 1:
+            raise ConfigError(
+                f"foothold.dsp_ratio_window = {self.dsp_ratio_window!r}: allowed values: >= 1"
+            )
 
 
 @dataclass

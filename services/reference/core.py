@@ -28,7 +28,7 @@ from common.messages import (
 from .bilateral import BilateralLaw, saturate
 from .config import DspHoldConfig, ReferenceConfig
 from .engagement import DISENGAGING, Engagement
-from .foothold import lateral_step, sagittal_step
+from .foothold import DspSpeedRatio, lateral_step, sagittal_step
 from .frontal_model import FrontalModel
 from .hwr import HumanWalkingReference
 from .output import ReferenceOutput
@@ -49,7 +49,14 @@ class ReferenceCore:
         pc = cfg.phase
         self.swing_on_z = hu.swing_on_z if pc.swing_on_z is None else pc.swing_on_z
         self.contact_z = hu.contact_z if pc.contact_z is None else pc.contact_z
-        self.max_step = rm.max_step if cfg.foothold.max_step is None else cfg.foothold.max_step
+        fc = cfg.foothold
+        self.max_step = rm.max_step if fc.max_step is None else fc.max_step
+        self.width_limits = (
+            rm.min_foot_width if fc.min_width is None else fc.min_width,
+            rm.max_foot_width if fc.max_width is None else fc.max_width,
+        )
+        self.dsp_ratio = DspSpeedRatio(fc.dsp_ratio_window, fc.dsp_ratio_bounds,
+                                       fc.dsp_ratio_min_speed, fc.dsp_ratio_max_s)  # fmt: skip
         # What the thresholded detector sees of the nominal gait (Eq. 14 swing).
         self.nominal_ssp, self.nominal_dsp = lip.detected_gait(
             cfg.gait.t_ssp, cfg.gait.t_dsp, cfg.gait.z_cl, self.swing_on_z, self.contact_z
@@ -391,7 +398,7 @@ class ReferenceCore:
         self.autonomous = True
         h, hwr, cfg = self.human, self.hwr, self.cfg
         fc = cfg.foothold
-        limits = (fc.min_width, fc.max_width)
+        limits = self.width_limits
         st = hwr.stance
         width_h = cfg.human.foot_width
         if h is not None:
@@ -409,7 +416,7 @@ class ReferenceCore:
                 float(robot.foot_pos[st, 1]),
                 float(robot.foot_pos[1 - st, 1]),
                 hwr.phase,
-                min(max(width, fc.min_width), fc.max_width),
+                min(max(width, self.width_limits[0]), self.width_limits[1]),
                 limits,
             )
         elif h is not None:  # the pilot's, in the HMI frame (an exact model)
@@ -550,7 +557,7 @@ class ReferenceCore:
             width = self.cfg.robot_model.foot_width
         else:  # the scaled pilot's, as lateral_step plans the next footholds
             width = self.scaling.length * abs(self._h_feet[0][1] - self._h_feet[1][1])
-        width = min(max(width, fc.min_width), fc.max_width)
+        width = min(max(width, self.width_limits[0]), self.width_limits[1])
         y_star, yd_star = lip.p2_orbit(self.omega_r, self.t_ssp_est, self.t_dsp_est, width, st)
         # the symmetric orbit starts its SSP at (y*, -yd*)
         return self._r_feet[st][1] + lip.dcm(y_star, -yd_star, self.omega_r)
@@ -738,7 +745,7 @@ class ReferenceCore:
         if bad_x or bad_y:
             hflags |= HapticFlags.FAULT
 
-        foot_x, foot_y = self._foothold(robot_ok, ox, oy, width_h, transition)
+        foot_x, foot_y = self._foothold(robot_ok, ox, oy, width_h, transition, t)
         if self.stale:
             flags |= ReferenceFlags.PILOT_STALE
         if at_rest:
@@ -819,9 +826,11 @@ class ReferenceCore:
         self.holding = True  # one event per episode, not one per tick
         return ReferenceOutput(ref, haptic, events)
 
-    def _foothold(self, robot_ok, ox, oy, width_h, transition) -> tuple[float, float]:
+    def _foothold(self, robot_ok, ox, oy, width_h, transition, t) -> tuple[float, float]:
         """Next swing-foot touchdown (world x, y); planned in SSP, held in DSP."""
         hwr, sc, fc = self.hwr, self.scaling, self.cfg.foothold
+        if robot_ok and transition:
+            self.dsp_ratio.observe(transition, self._r_vel[1], t)
         if hwr.phase != Phase.SSP and self.foothold_set:
             return self.foothold
         stance = hwr.stance
@@ -865,8 +874,8 @@ class ReferenceCore:
                     self.t_dsp_est,
                     width_r,
                     fc.lateral_gain,
-                    fc.min_width,
-                    fc.max_width,
+                    *self.width_limits,
+                    self.dsp_ratio.value if fc.dsp_model == "measured" else 1.0,
                 )
             self.foothold = (foot_x + dx, foot_y + dy)
         else:  # no robot state: the scaled HWR's own footstep, scaled pilot width

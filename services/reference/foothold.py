@@ -6,13 +6,19 @@ to its new stance foot equals the scaled HWR's:
 with xi_R^- the robot's local DCM predicted at the end of the SSP (its own LIP, omega_R)
 and xi_HWR^+ the HWR's DCM relative to its next stance foot; saturated at max_step.
 Frontal: the paper's rule, the robot's step width is the pilot's, scaled; plus an H-LIP
-P2 stepping correction on the robot's lateral error with ``lateral_gain`` (0 = paper).
+P2 stepping correction on the robot's lateral error with ``lateral_gain`` (0 = paper),
+whose model of the double support may be the robot's measured one (``DspSpeedRatio``).
 """
 
 from __future__ import annotations
 
+import statistics
+from collections import deque
+
 from common import lip
 from common.messages import LEFT
+
+from .phase import D2S, S2D
 
 
 def sagittal_step(
@@ -41,12 +47,46 @@ def lateral_step(
     gain: float,
     min_width: float,
     max_width: float,
+    dsp_speed_ratio: float = 1.0,
 ) -> float:
     """Lateral offset of the next foot from the stance foot (negative from a left foot)."""
     width = min(max(abs(width), min_width), max_width)
     y_pre, yd_pre = lip.ssp_flow(y_rel, yd, omega_r, max(remaining, 0.0))  # Eq. 3a
-    u = lip.p2_step(y_pre, yd_pre, stance, omega_r, t_ssp, t_dsp, width, gain)
+    u = lip.p2_step(y_pre, yd_pre, stance, omega_r, t_ssp, t_dsp, width, gain, dsp_speed_ratio)
     # never cross the feet, never split: the step stays on the swing foot's side
     if stance == LEFT:
         return min(max(u, -max_width), -min_width)
     return min(max(u, min_width), max_width)
+
+
+class DspSpeedRatio:
+    """The robot's lateral speed at the end of each double support over its speed at the
+    start (the reference's DSP, the window the foothold's model covers): the median of the
+    last ``window``, within ``bounds``; 1 (Eq. 3b) until ``window`` are measured (the first
+    steps from standing are not walking's). A DSP longer than ``max_dsp_s`` or started
+    slower than ``min_speed`` is not counted."""
+
+    def __init__(
+        self, window: int, bounds: tuple[float, float], min_speed: float, max_dsp_s: float
+    ) -> None:
+        self.ratios: deque[float] = deque(maxlen=window)
+        self.bounds = bounds
+        self.min_speed = min_speed
+        self.max_dsp_s = max_dsp_s
+        self.value = 1.0
+        self._start: float | None = None
+        self._t0 = 0.0
+
+    def observe(self, transition: int, yd: float, t: float) -> None:
+        if transition == S2D:
+            self._start = yd if abs(yd) >= self.min_speed else None
+            self._t0 = t
+        elif transition == D2S and self._start is not None:
+            if t - self._t0 > self.max_dsp_s:  # a held DSP (the pilot lingers): not walking's
+                self._start = None
+                return
+            lo, hi = self.bounds
+            self.ratios.append(min(max(yd / self._start, lo), hi))
+            if len(self.ratios) == self.ratios.maxlen:
+                self.value = statistics.median(self.ratios)
+            self._start = None
