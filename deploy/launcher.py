@@ -373,14 +373,18 @@ def from_run(folder: Path) -> dict[str, Any]:
     }
 
 
-def add_settings_arguments(p: argparse.ArgumentParser) -> None:
+def add_set_argument(p: argparse.ArgumentParser, help_text: str) -> None:
+    """``--set SERVICE.KEY=VALUE`` (repeatable) into ``args.sets``."""
     p.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=[],
-        metavar="SERVICE.KEY=VALUE",
-        help="a setting of one service (repeatable), e.g. hmi_gateway.codec.name=tello-hmi; "
+        "--set", dest="sets", action="append", default=[], metavar="SERVICE.KEY=VALUE",
+        help=help_text,
+    )  # fmt: skip
+
+
+def add_settings_arguments(p: argparse.ArgumentParser) -> None:
+    add_set_argument(
+        p,
+        "a setting of one service (repeatable), e.g. hmi_gateway.codec.name=tello-hmi; "
         "all.KEY=VALUE for a table every service has (timing, record, ...)",
     )
     p.add_argument(

@@ -399,7 +399,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stand-after", type=float, default=0.5, help="run on after the end [s]")
     p.add_argument("--out", default="runs/matrix", help="folder for matrix.json / matrix.md")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    from deploy.launcher import DEFAULT_PLACEMENT
+    from deploy.launcher import DEFAULT_PLACEMENT, add_set_argument
     from deploy.placement import PLACEMENTS
 
     p.add_argument(
@@ -408,14 +408,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=sorted(PLACEMENTS),
         help=f"realtime: which services share a process (default {DEFAULT_PLACEMENT})",
     )
-    p.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=[],
-        metavar="SERVICE.KEY=VALUE",
-        help="a setting of one service for every run (repeatable), e.g. "
-        "reference.foothold.dsp_model=measured",
+    add_set_argument(
+        p,
+        "a setting of one service for every run (repeatable), e.g. "
+        "reference.foothold.dsp_model=constant_velocity",
     )
 
 

@@ -59,3 +59,18 @@ def test_the_report_finds_the_same_overshoot_from_the_recorded_segments() -> Non
     ]
     assert _stop_overshoot(segments, _Robot(t, x)) == pytest.approx(0.07, abs=1e-9)
     assert _stop_overshoot(segments[:2], _Robot(t, x)) is None  # no segment after the stop
+
+
+def test_matrix_settings_are_split_per_service_and_a_malformed_one_fails_before_any_run(
+    tmp_path,
+) -> None:
+    from deploy.matrix import run_matrix, split_sets
+
+    got = split_sets(["reference.foothold.dsp_model=constant_velocity", "all.record.every=1"])
+    assert got == [("reference", "foothold.dsp_model=constant_velocity"), ("all", "record.every=1")]
+    for bad in ("reference", "reference.foothold", ".x=1"):
+        with pytest.raises(ValueError, match=r"SERVICE\.KEY=VALUE"):
+            split_sets([bad])
+    with pytest.raises(ValueError, match=r"SERVICE\.KEY=VALUE"):
+        run_matrix(1, ["velocity-tracking"], out=tmp_path, sets=["nonsense"])
+    assert not any(tmp_path.iterdir())

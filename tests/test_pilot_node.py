@@ -68,16 +68,19 @@ def _stack(make_cfg, mode: str, codec: str = "tele-v1", checksum: str = "clean",
     return session, gateway, pilot, robot
 
 
-def _run_lockstep(make_cfg, ticks: int, **kw):
-    session, gateway, pilot, robot = _stack(make_cfg, "lockstep", **kw)
+def _run(make_cfg, mode: str, until, timeout_s: float, linger_s: float = 0.0, **kw):
+    """The pilot through the gateway until ``until(pilot)`` (or the timeout), then
+    ``linger_s`` more; (the robot side's HumanStates, the events, pilot, gateway)."""
+    session, gateway, pilot, robot = _stack(make_cfg, mode, **kw)
     events = Subscription(session, gateway.keys.events, Event)
     robot.start()
     gateway.start()
     time.sleep(0.2)
     pilot.start()
-    deadline = time.monotonic() + 60
-    while pilot.tick < ticks and time.monotonic() < deadline and pilot._loop_thread.is_alive():
+    deadline = time.monotonic() + timeout_s
+    while not until(pilot) and time.monotonic() < deadline and pilot._loop_thread.is_alive():
         time.sleep(0.01)
+    time.sleep(linger_s)
     pilot.stop()
     pilot.join()
     gateway.stop()
@@ -86,8 +89,13 @@ def _run_lockstep(make_cfg, ticks: int, **kw):
     robot.join(2)
     evs = events.drain()
     session.close()
-    assert pilot.tick >= ticks, f"lockstep stalled at tick {pilot.tick}"
     return robot.humans, evs, pilot, gateway
+
+
+def _run_lockstep(make_cfg, ticks: int, **kw):
+    out = _run(make_cfg, "lockstep", lambda p: p.tick >= ticks, 60.0, **kw)
+    assert out[2].tick >= ticks, f"lockstep stalled at tick {out[2].tick}"
+    return out
 
 
 def test_lockstep_pilot_through_the_gateway_is_contiguous(make_cfg) -> None:
@@ -173,23 +181,9 @@ def test_realtime_scenario_end_is_published_on_a_missed_tick(
     short.write_text(
         'name = "short"\n[gait]\nstepping = false\n[[segments]]\nspeed = 0.1\nduration_s = 0.2\n'
     )
-    session, gateway, pilot, robot = _stack(make_cfg, "realtime", scenario=str(short))
-    events = Subscription(session, gateway.keys.events, Event)
-    robot.start()
-    gateway.start()
-    time.sleep(0.2)
-    pilot.start()
-    deadline = time.monotonic() + 10
-    while not pilot.core.done and time.monotonic() < deadline:
-        time.sleep(0.01)
-    time.sleep(0.2)
-    pilot.stop()
-    pilot.join()
-    gateway.stop()
-    gateway.join()
-    robot.stop.set()
-    robot.join(2)
-    got = [e.payload["state"] for e in events.drain() if e.kind == "scenario"]
-    session.close()
+    _, events, pilot, _ = _run(
+        make_cfg, "realtime", lambda p: p.core.done, 10.0, linger_s=0.2, scenario=str(short)
+    )
+    got = [e.payload["state"] for e in events if e.kind == "scenario"]
     assert pilot.core.done and pilot.counters["late"] > 0
     assert got == ["start", "done"]
