@@ -112,6 +112,13 @@ class RobotConstants:
     max_foot_width: float = 0.40
     friction: float = 1.0
 
+    def foot_width_limits(self, lo: float | None, hi: float | None) -> tuple[float, float]:
+        """(min, max) lateral foot distance: a service's own override, else the robot's."""
+        return (
+            self.min_foot_width if lo is None else lo,
+            self.max_foot_width if hi is None else hi,
+        )
+
 
 @dataclass
 class HumanConstants:

@@ -88,13 +88,16 @@ def stop_overshoot(target: Any, t: Any, x: Any) -> float | None:
 
 
 def split_sets(sets: Sequence[str]) -> list[tuple[str, str]]:
-    """``SERVICE.KEY=VALUE`` -> (SERVICE, KEY=VALUE); ValueError naming a malformed one."""
+    """``SERVICE.KEY=VALUE`` -> (SERVICE, ``KEY=VALUE``), as ``run --set`` checks them
+    (deploy.settings.parse_set: SettingsError, a ValueError, naming a bad one); ``all.``
+    becomes one setting per service of the one-process loop."""
+    from deploy.closed_loop import SERVICES
+    from deploy.settings import ALL, parse_set
+
     out = []
     for item in sets:
-        svc, dot, setting = item.partition(".")
-        if not dot or "=" not in setting or not svc:
-            raise ValueError(f"--set {item!r}: expected SERVICE.KEY=VALUE")
-        out.append((svc, setting))
+        svc, setting = parse_set(item)
+        out += [(name, setting) for name in SERVICES] if svc == ALL else [(svc, setting)]
     return out
 
 

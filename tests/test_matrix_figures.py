@@ -64,13 +64,15 @@ def test_the_report_finds_the_same_overshoot_from_the_recorded_segments() -> Non
 def test_matrix_settings_are_split_per_service_and_a_malformed_one_fails_before_any_run(
     tmp_path,
 ) -> None:
+    from deploy.closed_loop import SERVICES
     from deploy.matrix import run_matrix, split_sets
 
     got = split_sets(["reference.foothold.dsp_model=constant_velocity", "all.record.every=1"])
-    assert got == [("reference", "foothold.dsp_model=constant_velocity"), ("all", "record.every=1")]
-    for bad in ("reference", "reference.foothold", ".x=1"):
-        with pytest.raises(ValueError, match=r"SERVICE\.KEY=VALUE"):
+    assert got[0] == ("reference", "foothold.dsp_model=constant_velocity")
+    assert got[1:] == [(name, "record.every=1") for name in SERVICES]
+    for bad in ("reference", "reference.foothold", "nosuch.x=1", "all.foothold.x=1"):
+        with pytest.raises(ValueError, match=bad.split("=")[0].split(".")[0]):
             split_sets([bad])
-    with pytest.raises(ValueError, match=r"SERVICE\.KEY=VALUE"):
+    with pytest.raises(ValueError, match="SERVICE"):
         run_matrix(1, ["velocity-tracking"], out=tmp_path, sets=["nonsense"])
     assert not any(tmp_path.iterdir())

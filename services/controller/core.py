@@ -79,11 +79,8 @@ class TickInfo:
 class ControllerCore:
     def __init__(self, cfg: ControllerConfig, robot: RobotModel | None = None) -> None:
         self.cfg = cfg
-        sw, rm = cfg.swing, cfg.robot_model
-        self.width_limits = (
-            rm.min_foot_width if sw.min_foot_width is None else sw.min_foot_width,
-            rm.max_foot_width if sw.max_foot_width is None else sw.max_foot_width,
-        )
+        sw = cfg.swing
+        self.width_limits = cfg.robot_model.foot_width_limits(sw.min_foot_width, sw.max_foot_width)
         self.robot = robot if robot is not None else load_robot()
         self.dt = cfg.timing.dt
         self.mass = self.robot.mass

@@ -51,10 +51,7 @@ class ReferenceCore:
         self.contact_z = hu.contact_z if pc.contact_z is None else pc.contact_z
         fc = cfg.foothold
         self.max_step = rm.max_step if fc.max_step is None else fc.max_step
-        self.width_limits = (
-            rm.min_foot_width if fc.min_width is None else fc.min_width,
-            rm.max_foot_width if fc.max_width is None else fc.max_width,
-        )
+        self.width_limits = rm.foot_width_limits(fc.min_width, fc.max_width)
         self.dsp_ratio = DspSpeedRatio(fc.dsp_ratio_window, fc.dsp_ratio_bounds,
                                        fc.dsp_ratio_min_speed, fc.dsp_ratio_max_s)  # fmt: skip
         # What the thresholded detector sees of the nominal gait (Eq. 14 swing).
