@@ -63,6 +63,14 @@ class ZenohConfig:
     # defaults): one worker thread for every pool, as cross-thread wake-ups at 1 kHz cost
     # more than the work. Ignored with lowlatency, which hung with it (zenoh 1.10.2).
     runtime: str = ZENOH_RUNTIME_ONE_THREAD
+    # A Zenoh JSON5 config file read first (deploy/zenoh/*.json5); the settings above are
+    # written over it. "" = zenoh's defaults, as before. docs/security.md
+    config_file: str = ""
+    # TLS with mutual authentication: a folder made by `telelocomotion certs` (ca.pem and
+    # <identity>.pem/.key) and the identity (the certificate's common name, that the ACL
+    # of deploy/zenoh/secure.json5 knows). "" = no certificate.
+    certs: str = ""
+    identity: str = ""
 
 
 @dataclass

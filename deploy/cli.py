@@ -26,6 +26,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "video": ("deploy.video", "render a video of a recorded run"),
     "matrix": ("deploy.matrix", "seeded pilots x scenarios, one-process lockstep runs, a table"),
     "group": ("deploy.group", "run several services in one process (a placement)"),
+    "certs": ("deploy.certs", "make a lab CA and a certificate per identity (--secure)"),
 }
 
 

@@ -28,7 +28,9 @@ from pathlib import Path
 from typing import IO, Any
 
 from deploy import placement as placement_mod
+from deploy import security
 from deploy import settings as settings_mod
+from deploy.certs import CertsError, make_certs
 from deploy.compose import ServiceSpec, load_compose
 from deploy.settings import SettingsError
 
@@ -235,10 +237,12 @@ def plan_stack(
     sets: Sequence[str] = (),
     config_file: str | Path | None = None,
     placement: str = "split",
+    certs: Path | None = None,
 ) -> Plan:
     """compose.yaml with the settings applied, every service's config resolved by the one
     loader from the arguments and environment it will get, the services placed in
-    processes. SettingsError before anything has started when a setting cannot be used."""
+    processes. SettingsError before anything has started when a setting cannot be used.
+    ``certs``: the secure profile, each process with its certificate (deploy/security.py)."""
     try:
         placement_mod.check(placement)
     except placement_mod.PlacementError as exc:
@@ -247,8 +251,13 @@ def plan_stack(
     specs = load_compose(env, profiles=profiles)
     overrides = settings_mod.per_service(settings, [s.name for s in specs])
     specs = settings_mod.apply(specs, overrides)
+    if certs is not None:
+        specs = security.with_identities(specs, certs)
     configs = settings_mod.resolve_all(specs)
-    return Plan(placement_mod.place(specs, placement), configs, settings, placement)
+    placed = placement_mod.place(specs, placement)
+    if certs is not None:
+        placed = security.with_identities(placed, certs)  # a group is its own identity
+    return Plan(placed, configs, settings, placement)
 
 
 def new_run_folder(scenario: str, runs: Path = RUNS, now: float | None = None) -> Path:
@@ -434,6 +443,15 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "engage time and settings; --scenario, --mode, --placement given override them, --set "
         "adds to them)",
     )
+    p.add_argument(
+        "--secure",
+        action="store_true",
+        help="TLS with mutual authentication and the access-control list (docs/security.md); "
+        "certificates made in the run folder unless --certs",
+    )
+    p.add_argument(
+        "--certs", metavar="DIR", help="with --secure: the certificates (`telelocomotion certs`)"
+    )
     add_settings_arguments(p)
 
 
@@ -475,8 +493,12 @@ def run_stack(
     header: str | None = None,
     engage_at_s: float | None = 0.0,
     placement: str = DEFAULT_PLACEMENT,
+    certs: Path | None = None,
 ) -> RunResult:
     """Run one scenario with the whole distributed stack; returns what happened.
+
+    ``certs`` (a folder made by `telelocomotion certs`): the secure profile, TLS with
+    mutual authentication and the access-control list (docs/security.md).
 
     ``sets`` (``SERVICE.KEY=VALUE``) and ``config_file`` are per-service settings
     (deploy/settings.py); a bad one raises SettingsError before anything starts.
@@ -486,17 +508,19 @@ def run_stack(
     compose.yaml): under the normal policy a stack that keeps both CPUs busy at SCHED_FIFO
     starves it, and it would see the scenario's end, and stop the run, late in sim time.
     """
-    from common.config import ServiceConfig, ZenohConfig
+    from common.config import ServiceConfig
     from common.messages import Event, Health, RobotState
     from common.node import LivelinessWatch, Node, control
     from common.process import rt_scheduling
 
     router_port = free_port()
     hmi_port = free_port(socket.SOCK_DGRAM)
-    router = f"tcp/127.0.0.1:{router_port}"
+    scheme = "tcp" if certs is None else "tls"
+    router = f"{scheme}/127.0.0.1:{router_port}"
     env = compose_env(
         {
             "TL_ROUTER": router,
+            **({} if certs is None else {"TL_PEER_LISTEN": "tls/127.0.0.1:0"}),
             "TL_ROUTER_LISTEN": router,
             "TL_HMI_PORT": str(hmi_port),
             "TL_HMI_BIND": "127.0.0.1",
@@ -507,12 +531,12 @@ def run_stack(
             **(extra_env or {}),
         }
     )
-    plan = plan_stack(env, {"pilot"}, sets, config_file, placement)  # SettingsError: nothing
+    plan = plan_stack(env, {"pilot"}, sets, config_file, placement, certs)  # SettingsError
     scenario_file = _scenario_file(scenario)  # ConfigError: nothing written either
     specs = plan.specs
     out.mkdir(parents=True, exist_ok=True)
     write_run_record(out, plan, mode, command, scenario=scenario, kind="run",
-                     engage_at_s=engage_at_s)  # fmt: skip
+                     engage_at_s=engage_at_s, secure=certs is not None)  # fmt: skip
     _keep_scenario(scenario_file, out)
     if header:
         print(header, flush=True)
@@ -533,7 +557,7 @@ def run_stack(
         stack.start(router_spec)
         if not wait_tcp("127.0.0.1", router_port, 15.0):
             raise RuntimeError(f"router did not listen on {router}:\n{stack.log_tail('router')}")
-        cfg = ServiceConfig(robot=plan.robot, zenoh=ZenohConfig(connect=[router]))
+        cfg = ServiceConfig(robot=plan.robot, zenoh=security.operator_zenoh([router], certs))
         node = Node("launcher", cfg)
         watch = LivelinessWatch(node.session, node.keys)
         ev_in = node.fifo_input(node.keys.events, Event, capacity=65536)
@@ -651,6 +675,20 @@ def _print_progress(state: Any, x0: float | None, wall: float, health: dict, dt:
     print(f"{line}  {states}".ljust(120)[:160], end=end, flush=True)
 
 
+def _run_certs(args: argparse.Namespace, out: Path) -> Path | None:
+    """The certificates of a secure run: ``--certs DIR``, else new ones in the run folder."""
+    if args.certs and not args.secure:
+        raise CertsError("--certs needs --secure")
+    if not args.secure:
+        return None
+    if args.certs:
+        certs = Path(args.certs).expanduser().resolve()
+        if not (certs / "ca.pem").is_file():
+            raise FileNotFoundError(f"--certs {certs}: no ca.pem (`telelocomotion certs`)")
+        return certs
+    return make_certs(out / "certs")
+
+
 def run_main(args: argparse.Namespace) -> int:
     if args.from_run:
         try:
@@ -675,6 +713,11 @@ def run_main(args: argparse.Namespace) -> int:
     # services run in the repository); without it each run gets a folder of its own
     out = Path(args.out).expanduser().resolve() if args.out else new_run_folder(args.scenario)
     try:
+        certs = _run_certs(args, out)
+    except (CertsError, FileNotFoundError) as exc:
+        print(f"telelocomotion run: {exc}", file=sys.stderr)
+        return 2
+    try:
         result = run_stack(
             args.scenario,
             args.mode,
@@ -687,6 +730,7 @@ def run_main(args: argparse.Namespace) -> int:
             header=f"telelocomotion run: scenario {args.scenario}, {args.mode}, writing {out}/",
             engage_at_s=None if args.no_engage else args.engage_at,
             placement=args.placement,
+            certs=certs,
         )
     except SettingsError as exc:
         print(f"telelocomotion run: {exc}", file=sys.stderr)

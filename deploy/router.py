@@ -38,13 +38,17 @@ def run(args: argparse.Namespace) -> int:
     stop_with_parent()
     listen = args.listen or [DEFAULT_LISTEN]
     try:
-        # The transport settings must match the peers': TELE_ZENOH__LOWLATENCY as theirs.
+        # The transport settings must match the peers': TELE_ZENOH__LOWLATENCY as theirs;
+        # TELE_ZENOH__CONFIG_FILE, __CERTS, __IDENTITY: the secure profile (docs/security.md).
         zc = load(ServiceConfig).zenoh
     except ConfigError as exc:
         print(f"router: config error: {exc}", file=sys.stderr)
         return 2
     try:
-        session = open_router(listen, lowlatency=zc.lowlatency)
+        session = open_router(listen, base=zc)
+    except ConfigError as exc:
+        print(f"router: config error: {exc}", file=sys.stderr)
+        return 2
     except Exception as exc:
         print(f"router: cannot listen on {listen}: {exc}", file=sys.stderr)
         return 1

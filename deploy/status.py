@@ -7,18 +7,28 @@ import argparse
 import json
 import time
 
-from common.config import ServiceConfig, ZenohConfig
+from common.config import ServiceConfig
 from common.keys import Keys
 
 
-def _session(router: str):
+def _session(router: str, certs: str | None = None):
     from common.node import open_session
+    from deploy.security import operator_zenoh
 
-    return open_session(ZenohConfig(connect=[router]))
+    return open_session(operator_zenoh([router], certs))
+
+
+def _add_router_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--router", default="tcp/127.0.0.1:7447")
+    p.add_argument(
+        "--certs",
+        metavar="DIR",
+        help="a secure stack's certificates: connect as `operator` (--router tls/HOST:PORT)",
+    )
 
 
 def add_status_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--router", default="tcp/127.0.0.1:7447")
+    _add_router_arguments(p)
     p.add_argument("--robot", default=ServiceConfig().robot)
     p.add_argument("--wait", type=float, default=1.5, help="seconds to listen for Health")
 
@@ -28,7 +38,7 @@ def status_main(args: argparse.Namespace) -> int:
     from common.node import LivelinessWatch, Subscription
 
     keys = Keys(args.robot)
-    with _session(args.router) as session:
+    with _session(args.router, args.certs) as session:
         sub = Subscription(session, keys.health("*"), Health)
         watch = LivelinessWatch(session, keys)
         time.sleep(args.wait)
@@ -70,7 +80,7 @@ def add_ctl_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("service")
     p.add_argument("op", help="e.g. status, estop, clear_estop, reset, push, pause, resume")
     p.add_argument("args", nargs="*", metavar="KEY=JSON", help="e.g. force=[0,20,0] duration=0.1")
-    p.add_argument("--router", default="tcp/127.0.0.1:7447")
+    _add_router_arguments(p)
     p.add_argument("--robot", default=ServiceConfig().robot)
 
 
@@ -84,14 +94,14 @@ def ctl_main(args: argparse.Namespace) -> int:
             kwargs[key] = json.loads(raw)
         except ValueError:
             kwargs[key] = raw
-    with _session(args.router) as session:
+    with _session(args.router, args.certs) as session:
         reply = control(session, Keys(args.robot), args.service, args.op, **kwargs)
     print(json.dumps(reply, indent=2, default=str))
     return 0 if reply.get("ok") else 1
 
 
 def add_estop_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--router", default="tcp/127.0.0.1:7447")
+    _add_router_arguments(p)
     p.add_argument("--robot", default=ServiceConfig().robot)
     p.add_argument("--reason", default="operator")
 
@@ -108,7 +118,7 @@ def estop_main(args: argparse.Namespace) -> int:
     from common.node import declare_publisher
 
     keys = Keys(args.robot)
-    with _session(args.router) as session:
+    with _session(args.router, args.certs) as session:
         pub = declare_publisher(session, keys.events, qos="event")
         time.sleep(0.3)  # the session learns its subscribers' routes (as ctl must)
         for _ in range(ESTOP_REPEATS):
