@@ -1,5 +1,5 @@
-"""The whole distributed stack (launcher, 7 processes): real-time factor, realtime misses while
-walking and the realtime HMI -> motor chain."""
+"""The whole distributed stack (launcher, 7 processes): real-time factor (also under the secure
+profile), realtime misses while walking and the realtime HMI -> motor chain."""
 
 from __future__ import annotations
 
@@ -14,12 +14,21 @@ import numpy as np
 
 from bench import Row
 from common.recording import load_by_kind
+from deploy.certs import make_certs
 from deploy.launcher import DEFAULT_PLACEMENT, run_stack
 from deploy.report import write_report
 
 
-def _run(scenario: str, mode: str, out: Path, placement: str = DEFAULT_PLACEMENT) -> dict:
-    result = run_stack(scenario, mode, out, progress=False, timeout=600, placement=placement)
+def _run(
+    scenario: str,
+    mode: str,
+    out: Path,
+    placement: str = DEFAULT_PLACEMENT,
+    certs: Path | None = None,
+) -> dict:
+    result = run_stack(
+        scenario, mode, out, progress=False, timeout=600, placement=placement, certs=certs
+    )
     return write_report(out, scenario=scenario, mode=mode, wall_time_s=result.wall_time_s,
                         exit_codes=result.exit_codes, reason=result.reason)  # fmt: skip
 
@@ -92,13 +101,21 @@ def run() -> list[Row]:
             del os.environ["TELE_RECORD__EVERY"]
         # This VM's speed drifts by +-20 % within minutes (a fixed CPU-bound loop does too),
         # so one run says little: several, each with the host's speed measured just before.
-        # Placements alternate run by run, so that a slow stretch of the host hits both.
-        by_placement: dict[str, list] = {p: [] for p in (DEFAULT_PLACEMENT, "split")}
+        # Placements alternate run by run, so that a slow stretch of the host hits both;
+        # the default placement again under the secure profile (docs/security.md: TLS + ACL).
+        certs = make_certs(Path(tmp) / "certs")
+        arms = {
+            DEFAULT_PLACEMENT: (DEFAULT_PLACEMENT, None),
+            "split": ("split", None),
+            f"{DEFAULT_PLACEMENT}, secure": (DEFAULT_PLACEMENT, certs),
+        }
+        by_placement: dict[str, list] = {label: [] for label in arms}
         for i in range(RTF_RUNS):
-            for placement, runs in by_placement.items():
+            for label, runs in by_placement.items():
+                placement, arm_certs = arms[label]
                 host_ms = _host_speed_ms()
-                out = Path(tmp) / f"lockstep-{placement}{i}"
-                m = _run("step-in-place", "lockstep", out, placement)
+                out = Path(tmp) / f"lockstep-{label.replace(', ', '-')}{i}"
+                m = _run("step-in-place", "lockstep", out, placement, arm_certs)
                 runs.append((m["rtf"], host_ms, m))
         for placement, runs in by_placement.items():
             rtfs = [r for r, _, _ in runs]

@@ -47,6 +47,8 @@ RESERVED: dict[str, str] = {
     "zenoh.connect": "the launcher connects every service to its router (TL_ROUTER)",
     "zenoh.listen": "set TL_PEER_LISTEN",
     "zenoh.lowlatency": "set TELE_ZENOH__LOWLATENCY in the environment (the router must agree)",
+    "zenoh.certs": "use --secure --certs DIR",
+    "zenoh.identity": "with --secure each process's certificate is named as the process",
 }
 
 
