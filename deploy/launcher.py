@@ -359,9 +359,10 @@ class RunFromError(ValueError):
 
 
 def from_run(folder: Path) -> dict[str, Any]:
-    """What ``run --from FOLDER`` runs: the scenario file, mode, placement, engage time and
-    settings recorded in FOLDER (run.json, scenario.toml); RunFromError names what is
-    missing. The services' defaults are the code's: the same commit reproduces the run."""
+    """What ``run --from FOLDER`` runs: the scenario file, mode, placement, engage time,
+    settings and whether it was secure, recorded in FOLDER (run.json, scenario.toml);
+    RunFromError names what is missing. The services' defaults are the code's: the same
+    commit reproduces the run."""
     record_path = folder / "run.json"
     try:
         record = json.loads(record_path.read_text())
@@ -379,6 +380,7 @@ def from_run(folder: Path) -> dict[str, Any]:
         "engage_at_s": record.get("engage_at_s", 0.0),
         "sets": list(record.get("settings", [])),
         "git_commit": record.get("git_commit"),
+        "secure": bool(record.get("secure", False)),
     }
 
 
@@ -706,6 +708,7 @@ def run_main(args: argparse.Namespace) -> int:
         args.sets = [*again["sets"], *args.sets]
         args.no_engage = again["engage_at_s"] is None
         args.engage_at = again["engage_at_s"] or 0.0
+        args.secure = args.secure or again["secure"]  # with new certificates, unless --certs
     args.scenario = args.scenario or DEFAULT_SCENARIO
     args.mode = args.mode or "lockstep"
     args.placement = args.placement or DEFAULT_PLACEMENT

@@ -251,6 +251,12 @@ def test_only_the_operator_may_call_the_gateways_control(secure_router, certs, m
             assert node.core.estop
             assert control(operator, KEYS, "hmi_gateway", "clear_estop", timeout=5.0)["ok"]
             assert not node.core.estop
+        # `telelocomotion ctl --certs DIR` is an operator too
+        cli = [sys.executable, "-m", "deploy.cli", "ctl", "hmi_gateway", "estop",
+               "--router", secure_router, "--certs", str(certs)]  # fmt: skip
+        proc = subprocess.run(cli, cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 0 and json.loads(proc.stdout)["estop"], proc.stdout + proc.stderr
+        assert node.core.estop
     finally:
         node.stop()
         node.join()
@@ -285,3 +291,14 @@ def test_the_secure_stack_steps_in_place_in_lockstep(tmp_path) -> None:
     services = {r.data["service"] for r in read_records(out / "session.mcap") if r.kind == "Health"}
     assert {"sim", "controller", "reference", "hmi_gateway", "pilot", "recorder"} <= services
     print(f"secure step-in-place (split): {wall:.1f} s wall, rtf {metrics['rtf']:.2f}")
+
+
+def test_run_from_a_secure_run_is_secure_again(tmp_path) -> None:
+    from deploy.launcher import from_run
+
+    record = {"kind": "run", "mode": "lockstep", "secure": True, "engage_at_s": 0.0}
+    (tmp_path / "run.json").write_text(json.dumps(record))
+    (tmp_path / "scenario.toml").write_text("")
+    assert from_run(tmp_path)["secure"] is True
+    (tmp_path / "run.json").write_text(json.dumps({**record, "secure": False}))
+    assert from_run(tmp_path)["secure"] is False
