@@ -38,7 +38,7 @@ def status_main(args: argparse.Namespace) -> int:
     from common.node import LivelinessWatch, Subscription
 
     keys = Keys(args.robot)
-    with _session(args.router, args.certs) as session:
+    with _session(args.router, getattr(args, "certs", None)) as session:
         sub = Subscription(session, keys.health("*"), Health)
         watch = LivelinessWatch(session, keys)
         time.sleep(args.wait)
@@ -94,7 +94,7 @@ def ctl_main(args: argparse.Namespace) -> int:
             kwargs[key] = json.loads(raw)
         except ValueError:
             kwargs[key] = raw
-    with _session(args.router, args.certs) as session:
+    with _session(args.router, getattr(args, "certs", None)) as session:
         reply = control(session, Keys(args.robot), args.service, args.op, **kwargs)
     print(json.dumps(reply, indent=2, default=str))
     return 0 if reply.get("ok") else 1
@@ -118,7 +118,7 @@ def estop_main(args: argparse.Namespace) -> int:
     from common.node import declare_publisher
 
     keys = Keys(args.robot)
-    with _session(args.router, args.certs) as session:
+    with _session(args.router, getattr(args, "certs", None)) as session:
         pub = declare_publisher(session, keys.events, qos="event")
         time.sleep(0.3)  # the session learns its subscribers' routes (as ctl must)
         for _ in range(ESTOP_REPEATS):
