@@ -29,8 +29,9 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from deploy.placement import PLACEMENTS
+from deploy.settings import SERVICE_CONFIGS
 
-SERVICES = ("hmi_gateway", "reference", "controller", "sim", "pilot", "recorder")
+SERVICES = tuple(SERVICE_CONFIGS)
 ROUTER = "router"
 OPERATOR = "operator"  # the launcher's control client and `telelocomotion ctl|status|estop`
 # Every host name a certificate always carries: one-host runs connect to 127.0.0.1.

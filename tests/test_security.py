@@ -163,6 +163,21 @@ def test_bad_security_settings_fail_in_one_line(fields, words) -> None:
     assert words in str(err.value) and "\n" not in str(err.value)
 
 
+def test_the_acl_knows_every_identity_and_a_group_as_its_members() -> None:
+    from deploy.certs import SERVICES
+    from deploy.placement import PLACEMENTS
+
+    acl = json.loads(zenoh.Config.from_file(str(SECURE_CONFIG)).get_json("access_control"))
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    subjects = {s["id"]: set(s["cert_common_names"]) for s in acl["subjects"]}
+    assert subjects["lab"] == set(identities())
+    for service in SERVICES:
+        groups = {g for table in PLACEMENTS.values() for g, members in table if service in members}
+        assert subjects[service] == {service, *groups}, service
+    rules = {r["id"] for r in acl["rules"]}
+    assert {r for p in acl["policies"] for r in p["rules"]} == rules  # none left unused
+
+
 # ----------------------------------------------------------------------------------------
 # authentication
 # ----------------------------------------------------------------------------------------
