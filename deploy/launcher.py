@@ -445,6 +445,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "engage time and settings; --scenario, --mode, --placement given override them, --set "
         "adds to them)",
     )
+    add_secure_arguments(p)
+    add_settings_arguments(p)
+
+
+def add_secure_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--secure",
         action="store_true",
@@ -454,7 +459,6 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--certs", metavar="DIR", help="with --secure: the certificates (`telelocomotion certs`)"
     )
-    add_settings_arguments(p)
 
 
 @dataclass
@@ -783,6 +787,7 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         default=90.0,
         help="each service must show its liveliness token within this [s], or `up` fails",
     )
+    add_secure_arguments(p)
     add_settings_arguments(p)
 
 
@@ -794,10 +799,18 @@ def up_main(args: argparse.Namespace) -> int:
         return 1
     out = Path(args.out).expanduser().resolve()  # the caller's, not the services' cwd
     args.placement = args.placement or DEFAULT_PLACEMENT
+    try:
+        certs = _run_certs(args, out)
+    except (CertsError, FileNotFoundError) as exc:
+        print(f"telelocomotion up: {exc}", file=sys.stderr)
+        return 2
+    if certs is not None and args.router.startswith("tcp/"):
+        args.router = "tls/" + args.router.removeprefix("tcp/")
     env = compose_env(
         {
             "TL_ROUTER": args.router,
             "TL_ROUTER_LISTEN": args.router,
+            **({} if certs is None else {"TL_PEER_LISTEN": "tls/127.0.0.1:0"}),
             "TL_OUT": str(out),
             "TL_SCENARIO": args.scenario,
             "TL_MODE": args.mode,
@@ -806,13 +819,15 @@ def up_main(args: argparse.Namespace) -> int:
     )
     try:
         plan = plan_stack(
-            env, {"pilot"} if args.pilot else set(), args.sets, args.config_file, args.placement
-        )
+            env, {"pilot"} if args.pilot else set(), args.sets, args.config_file, args.placement,
+            certs,
+        )  # fmt: skip
     except SettingsError as exc:
         print(f"telelocomotion up: {exc}", file=sys.stderr)
         return 2
     out.mkdir(parents=True, exist_ok=True)
-    write_run_record(out, plan, args.mode, scenario=args.scenario, kind="up", pilot=args.pilot)
+    write_run_record(out, plan, args.mode, scenario=args.scenario, kind="up", pilot=args.pilot,
+                     secure=certs is not None)  # fmt: skip
     stack = Stack(env, out / "logs", bound_to_launcher=False)
     stop = threading.Event()
     previous = {
@@ -830,11 +845,11 @@ def up_main(args: argparse.Namespace) -> int:
                 f"router {'exited' if dead else 'did not listen'} on {args.router}; the end of "
                 f"{stack.procs['router'].log_path}:\n{stack.log_tail('router')}"
             )
-        from common.config import ZenohConfig
         from common.keys import Keys
         from common.node import LivelinessWatch, open_session
 
-        session = open_session(ZenohConfig(connect=[f"tcp/{host}:{port}"]))
+        scheme = args.router.split("/", 1)[0]
+        session = open_session(security.operator_zenoh([f"{scheme}/{host}:{port}"], certs))
         watch = LivelinessWatch(session, Keys(plan.robot))
         services = [s for s in plan.specs if s.name != "router"]
         for spec in services:
@@ -868,8 +883,9 @@ def up_main(args: argparse.Namespace) -> int:
     pids = {name: p.popen.pid for name, p in stack.procs.items()}
     STACK_FILE.parent.mkdir(parents=True, exist_ok=True)
     STACK_FILE.write_text(json.dumps({"pids": pids, "router": args.router}))
+    status = "" if certs is None else f" --router {args.router} --certs {certs}"
     print(
-        f"up: {', '.join(pids)} are alive (logs in {out}/logs); `telelocomotion status`, "
+        f"up: {', '.join(pids)} are alive (logs in {out}/logs); `telelocomotion status{status}`, "
         "`telelocomotion down`"
     )
     return 0

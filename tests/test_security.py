@@ -317,3 +317,35 @@ def test_run_from_a_secure_run_is_secure_again(tmp_path) -> None:
     assert from_run(tmp_path)["secure"] is True
     (tmp_path / "run.json").write_text(json.dumps({**record, "secure": False}))
     assert from_run(tmp_path)["secure"] is False
+
+
+@pytest.mark.slow
+def test_up_secure_then_status_and_ctl_as_the_operator(tmp_path) -> None:
+    from deploy.launcher import STACK_FILE
+
+    if STACK_FILE.exists():
+        pytest.skip(f"a stack is up in this checkout ({STACK_FILE})")
+    port = free_port()
+    out = tmp_path / "up"
+    cli = [sys.executable, "-m", "deploy.cli"]
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([*cli, *args], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+    up = run("up", "--secure", "--pilot", "--router", f"tcp/127.0.0.1:{port}", "--out", str(out),
+             "--set", "all.timing.rt_priority=0")  # fmt: skip
+    try:
+        assert up.returncode == 0, up.stdout + up.stderr
+        router = f"tls/127.0.0.1:{port}"  # --secure turned the tcp/ endpoint to tls/
+        assert f"--router {router} --certs {out / 'certs'}" in up.stdout
+        status = run("status", "--router", router, "--certs", str(out / "certs"), "--wait", "3")
+        assert status.returncode == 0, status.stdout + status.stderr
+        rows = {line.split()[0]: line.split()[1] for line in status.stdout.splitlines()[1:7]}
+        assert rows == dict.fromkeys(
+            ["controller", "hmi_gateway", "pilot", "recorder", "reference", "sim"], "yes"
+        ), status.stdout
+        ctl = run("ctl", "reference", "status", "--router", router, "--certs", str(out / "certs"))
+        assert ctl.returncode == 0 and json.loads(ctl.stdout)["ok"], ctl.stdout + ctl.stderr
+    finally:
+        down = run("down")
+    assert down.returncode == 0, down.stdout + down.stderr
