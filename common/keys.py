@@ -56,6 +56,11 @@ class Keys:
     def events(self) -> str:
         return f"{self.ns}/events"
 
+    @property
+    def estop(self) -> str:
+        """The one e-stop key: an ``estop`` Event here is an order to every service."""
+        return f"{self.ns}/estop"
+
     def health(self, service: str = "*") -> str:
         return f"{self.ns}/health/{service}"
 

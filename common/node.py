@@ -41,7 +41,7 @@ from common.messages import DecodeError, Event, Health, Message, to_jsonable
 log = logging.getLogger("telelocomotion.node")
 
 M = TypeVar("M", bound=Message)
-QoS = Literal["control", "event", "bulk"]
+QoS = Literal["control", "event", "bulk", "estop"]
 
 _WAKE = b""  # payload of a session-local wake-up sample; never a valid message
 
@@ -121,6 +121,13 @@ _QOS: dict[str, dict[str, Any]] = {
     },
     "bulk": {"priority": zenoh.Priority.DATA_LOW},
 }
+# The e-stop (tele/{robot}/estop): never dropped, ahead of every other traffic.
+_QOS["estop"] = {
+    "priority": zenoh.Priority.REAL_TIME,
+    "express": True,
+    "reliability": zenoh.Reliability.RELIABLE,
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+}
 # Recording copies in lockstep are data too (the pilot's and the gateway's view of the
 # robot, and the report): blocking like the control traffic, at low priority.
 _QOS["record_lockstep"] = {
@@ -164,7 +171,7 @@ class Publisher:
         bus: LocalBus | None = None,
     ) -> None:
         if qos not in _QOS:
-            raise ValueError(f"qos {qos!r}: allowed values: control, event, bulk")
+            raise ValueError(f"qos {qos!r}: allowed values: control, event, bulk, estop")
         if record_every < 0:
             raise ValueError(f"record.every must be >= 0, got {record_every}")
         self.key = key
@@ -231,6 +238,16 @@ class Publisher:
             self.sent += 1
         if copy:
             self._rec.put(payload)
+
+    def wait_matched(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for a subscriber's route (a fresh session learns them
+        in a few ms after it opens); True if one matched."""
+        end = time.monotonic() + timeout
+        while not self._pub.matching_status.matching:
+            if time.monotonic() >= end:
+                return False
+            time.sleep(0.002)
+        return True
 
     def put_bytes(self, payload: bytes) -> None:
         self._pub.put(payload)
@@ -555,10 +572,6 @@ class Node:
     """
 
     SERVICE: ClassVar[str] = "node"
-    # Whether the node obeys the pub/sub e-stop: an ``estop`` Event (active) on
-    # ``tele/{robot}/events`` from anyone but itself calls ``on_estop`` from the loop
-    # (docs/architecture.md, "E-stop"). Those that move the robot or the pilot set it.
-    OBEYS_ESTOP: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -588,9 +601,11 @@ class Node:
             self.keys.ctl(name), zenoh.handlers.FifoChannel(64)
         )
         self._token = self.session.liveliness().declare_token(self.keys.alive(name))
-        self._estop_in = (
-            self.fifo_input(self.keys.events, Event, capacity=256) if self.OBEYS_ESTOP else None
-        )
+        # The e-stop every node obeys (docs/architecture.md, "E-stop"): an active
+        # ``estop`` Event on tele/{robot}/estop, from the operator or any node's ctl estop.
+        self.estopped = False
+        self._estop_in = self.fifo_input(self.keys.estop, Event, capacity=256)
+        self._estop_pub = self.publisher(self.keys.estop, qos="estop", record=False)
         self._loop_thread: threading.Thread | None = None
         self._service_thread = threading.Thread(
             target=self._service, name=f"{name}-service", daemon=True
@@ -701,17 +716,44 @@ class Node:
         self.set_state("faulted")
         self.event("fault", reason=reason, **payload)
 
-    def on_estop(self, event: Event) -> None:
-        """The pub/sub e-stop (``OBEYS_ESTOP``): go to the safe state. Must be idempotent."""
+    def on_estop(self, event: Event) -> int:
+        """Go to (or stay in) the service's safe state; called from the loop for every
+        active e-stop, so it must be idempotent. Returns the tick it took effect at, for
+        the service's ``estop`` report (-1: the service has no tick)."""
+        return -1
+
+    def on_clear_estop(self) -> None:
+        """Leave the e-stop's safe state (ctl clear_estop on this service)."""
+
+    def _take_estop(self, ev: Event) -> None:
+        self.count("estop_received")
+        tick = self.on_estop(ev)  # every time: a service's own reset may have left it
+        if not self.estopped:  # the report, once per e-stop
+            self.estopped = True
+            self.counters["estopped"] = 1
+            reason = ev.payload.get("reason", "")
+            self.event("estop", tick=tick, active=True, by=ev.source, reason=reason)
+
+    def clear_estop(self, by: str = "ctl") -> None:
+        """This service leaves the e-stop (ctl clear_estop; never a broadcast)."""
+        self.on_clear_estop()
+        if self.estopped:
+            self.estopped = False
+            self.counters["estopped"] = 0
+            self.event("estop", active=False, by=by)
+
+    def _send_estop(self, reason: str) -> Event:
+        ev = Event(seq=self._estop_pub.next_seq(), kind="estop", source=self.name,
+                   payload={"active": True, "reason": reason})  # fmt: skip
+        self._estop_pub.put(ev)
+        return ev
 
     def process_control(self) -> int:
-        """Answer queued control requests and obey e-stop events; call from the loop.
+        """Obey the e-stop, answer queued control requests; call from the loop.
         Returns how many requests."""
-        if self._estop_in is not None:
-            for ev in self._estop_in.drain():
-                if ev.kind == "estop" and ev.source != self.name and ev.payload.get("active", 1):
-                    self.count("estop_events")
-                    self.on_estop(ev)
+        for ev in self._estop_in.drain():
+            if ev.kind == "estop" and ev.payload.get("active", True):
+                self._take_estop(ev)  # active false is nobody's order: clearing is per service
         n = 0
         while (query := self._queryable.try_recv()) is not None:
             n += 1
@@ -738,6 +780,12 @@ class Node:
             if req["op"] == "start":
                 self.started.set()
                 return {"ok": True, "started": True}
+            if req["op"] == "estop":  # one service asked: every service stops
+                self._take_estop(self._send_estop(str(args.get("reason", "ctl"))))
+                return {"ok": True, "estop": True}
+            if req["op"] == "clear_estop":
+                self.clear_estop()
+                return {"ok": True, "estop": False}
             result = self.handle_control(req["op"], args)
             return {"ok": True, **(result or {})}
         except Exception as exc:
@@ -893,39 +941,55 @@ def load_service_config(
     return config_mod.load(cfg_cls, args.config, overrides, env=env)
 
 
+CTL_ATTEMPT_S = 0.3  # the first attempt; each later one is twice as long, within the deadline
+
+
 def control(
     session: zenoh.Session, keys: Keys, service: str, op: str, timeout: float = 2.0, **args: Any
 ) -> dict:
     """Send a control request to a service's queryable; returns its reply (or an error map).
 
-    A session just opened may have no route to the queryable yet (seen across hosts: the
-    first query of a fresh session gets no reply), so a request that gets no reply is sent
-    again until ``timeout``: attempts of 0.3 s, then of what is left. A service answers
-    from its loop, within a tick; an operation repeated this way is one that never reached
-    it (or whose reply was lost), and every control op is safe to repeat except ``push``.
+    A session just opened has no route to the queryable yet (the first query of a fresh
+    session got no reply, across hosts and on a loaded machine), so this waits for one:
+    a querier's matching status turns true once the session knows a queryable on the
+    key. The request then goes out; one that gets no reply (lost, or a service busy past
+    the attempt) is sent again, in attempts of 0.3, 0.6, 1.2 ... s, until ``timeout``.
+    Every control op is safe to repeat except ``push``, which is sent once.
     """
     payload = msgpack.packb({"op": op, "args": _plain(args)}, use_bin_type=True)
     deadline = time.monotonic() + timeout
-    attempt = min(0.3, timeout)
-    while True:
-        for reply in session.get(keys.ctl(service), payload=payload, timeout=attempt):
-            if reply.ok is not None:
-                try:
-                    return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
-                except Exception as exc:
-                    return {"ok": False, "error": f"bad reply: {exc}"}
-            return {"ok": False, "error": str(reply.err.payload.to_string())}
-        left = deadline - time.monotonic()
-        if left <= 0.01 or op == "push":
-            return {"ok": False, "error": f"no reply from {service} within {timeout} s"}
-        time.sleep(min(0.05, left))  # no route yet answers at once: do not spin
-        attempt = max(0.01, deadline - time.monotonic())
+    key = keys.ctl(service)
+    querier = session.declare_querier(key)
+    try:
+        while not querier.matching_status.matching:
+            if time.monotonic() >= deadline:
+                return {"ok": False, "error": f"no route to {key} within {timeout} s "
+                        f"(is {service} running? `telelocomotion status`)"}  # fmt: skip
+            time.sleep(0.002)
+        attempt = CTL_ATTEMPT_S
+        while True:
+            left = deadline - time.monotonic()
+            wait = max(0.01, min(attempt, left))
+            for reply in session.get(key, payload=payload, timeout=wait):
+                if reply.ok is not None:
+                    try:
+                        return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
+                    except Exception as exc:
+                        return {"ok": False, "error": f"bad reply: {exc}"}
+                return {"ok": False, "error": str(reply.err.payload.to_string())}
+            if deadline - time.monotonic() <= 0.01 or op == "push":
+                return {"ok": False, "error": f"no reply from {service} within {timeout} s"}
+            attempt *= 2
+    finally:
+        querier.undeclare()
 
 
-def alive_services(session: zenoh.Session, keys: Keys, timeout: float = 1.0) -> set[str]:
-    """Services whose liveliness token is present now."""
+def alive_services(
+    session: zenoh.Session, keys: Keys, timeout: float = 1.0, service: str = "*"
+) -> set[str]:
+    """Services whose liveliness token is present now (``service``: that one only)."""
     out = set()
-    for reply in session.liveliness().get(keys.alive("*"), timeout=timeout):
+    for reply in session.liveliness().get(keys.alive(service), timeout=timeout):
         if reply.ok is not None:
             out.add(keys.service_of(str(reply.ok.key_expr)))
     return out

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 from common.config import ServiceConfig, ZenohConfig
@@ -72,11 +73,23 @@ def add_ctl_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("args", nargs="*", metavar="KEY=JSON", help="e.g. force=[0,20,0] duration=0.1")
     p.add_argument("--router", default="tcp/127.0.0.1:7447")
     p.add_argument("--robot", default=ServiceConfig().robot)
+    p.add_argument("--timeout", type=float, default=CTL_TIMEOUT_S,
+                   help="seconds to wait for the route and the reply")  # fmt: skip
+
+
+CTL_TIMEOUT_S = 3.0  # a fresh session: route (gossip) + reply, with room for a loaded host
+
+
+def ctl_request(router: str, robot: str, service: str, op: str, timeout: float = CTL_TIMEOUT_S,
+                **kwargs: object) -> dict:  # fmt: skip
+    """One `telelocomotion ctl` call: a fresh session, the route waited for, the reply."""
+    from common.node import control
+
+    with _session(router) as session:
+        return control(session, Keys(robot), service, op, timeout=timeout, **kwargs)
 
 
 def ctl_main(args: argparse.Namespace) -> int:
-    from common.node import control
-
     kwargs = {}
     for item in args.args:
         key, _, raw = item.partition("=")
@@ -84,10 +97,13 @@ def ctl_main(args: argparse.Namespace) -> int:
             kwargs[key] = json.loads(raw)
         except ValueError:
             kwargs[key] = raw
-    with _session(args.router) as session:
-        reply = control(session, Keys(args.robot), args.service, args.op, **kwargs)
+    reply = ctl_request(args.router, args.robot, args.service, args.op, args.timeout, **kwargs)
+    if not reply.get("ok"):
+        print(f"telelocomotion ctl: {args.service} {args.op}: {reply.get('error')}",
+              file=sys.stderr)  # fmt: skip
+        return 1
     print(json.dumps(reply, indent=2, default=str))
-    return 0 if reply.get("ok") else 1
+    return 0
 
 
 def add_estop_arguments(p: argparse.ArgumentParser) -> None:
@@ -96,29 +112,75 @@ def add_estop_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reason", default="operator")
 
 
-ESTOP_REPEATS = 5  # the Event goes out this many times, 20 ms apart (it is idempotent)
+ESTOP_REPEATS = 5  # the e-stop goes out this many times, 20 ms apart (it is idempotent)
+ESTOP_ROUTE_S = 1.0  # how long to wait for a subscriber's route before sending anyway
 
 
 def estop_main(args: argparse.Namespace) -> int:
-    """Publish an active ``estop`` Event on ``tele/{robot}/events``: the gateway ramps the
-    haptic force to zero, the sim damps the joints, the controller faults to its safe
-    command (docs/architecture.md, "E-stop"). No route or reply to wait for; clear with
-    each service's ctl (`clear_estop` on sim and gateway, `reset` on the controller)."""
+    """Publish an active ``estop`` Event on ``tele/{robot}/estop``, the key every service
+    obeys: the gateway ramps the haptic force to zero, the reference asks for none, the
+    controller faults to its safe damping, the sim damps the joints and keeps simulating,
+    the pilot (a person) goes on (docs/architecture.md, "E-stop"). No reply to wait for;
+    clear with each service's `ctl SERVICE clear_estop` (`reset` on the controller)."""
     from common.messages import Event
     from common.node import declare_publisher
 
     keys = Keys(args.robot)
     with _session(args.router) as session:
-        pub = declare_publisher(session, keys.events, qos="event")
-        time.sleep(0.3)  # the session learns its subscribers' routes (as ctl must)
+        pub = declare_publisher(session, keys.estop, qos="estop")
+        alive = pub.wait_matched(ESTOP_ROUTE_S)  # a fresh session learns the routes first
         for _ in range(ESTOP_REPEATS):
             pub.put(Event(seq=pub.next_seq(), kind="estop", source="operator",
                           payload={"active": True, "reason": args.reason}))  # fmt: skip
             time.sleep(0.02)
         pub.undeclare()
-    print(f"e-stop sent on {keys.events} ({ESTOP_REPEATS} times)")
-    return 0
+    where = "" if alive else " (no subscriber was seen: is a stack up?)"
+    print(f"e-stop sent on {keys.estop} ({ESTOP_REPEATS} times){where}")
+    return 0 if alive else 1
+
+
+def add_health_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("service", help="a service name (its liveliness token tele/{robot}/alive/NAME)")
+    p.add_argument("--router", default="tcp/127.0.0.1:7447")
+    p.add_argument("--robot", default=ServiceConfig().robot)
+    p.add_argument("--timeout", type=float, default=2.0)
+
+
+def health_main(args: argparse.Namespace) -> int:
+    """Exit 0 if the service's liveliness token is alive (a container HEALTHCHECK)."""
+    from common.node import alive_services
+
+    keys = Keys(args.robot)
+    end = time.monotonic() + args.timeout
+    with _session(args.router) as session:
+        # a fresh session may ask before its router link carries the tokens: ask again
+        while not (alive := args.service in alive_services(session, keys, 0.5, args.service)):
+            if time.monotonic() >= end:
+                break
+            time.sleep(0.05)
+    print(f"{args.service}: {'alive' if alive else 'not alive'} ({keys.alive(args.service)})")
+    return 0 if alive else 1
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:  # pragma: no cover
     add_status_arguments(p)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m deploy.status --health SERVICE``: the check without the CLI's imports."""
+    parser = argparse.ArgumentParser(prog="python -m deploy.status")
+    parser.add_argument("--health", metavar="SERVICE", required=True)
+    parser.add_argument("--router", default="tcp/127.0.0.1:7447")
+    parser.add_argument("--robot", default=ServiceConfig().robot)
+    parser.add_argument("--timeout", type=float, default=2.0)
+    args = parser.parse_args(argv)
+    args.service = args.health
+    try:
+        return health_main(args)
+    except Exception as exc:  # a HEALTHCHECK reads the exit code; one line for the log
+        print(f"{args.service}: not alive ({type(exc).__name__}: {str(exc).splitlines()[0]})")
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

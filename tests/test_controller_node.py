@@ -94,7 +94,8 @@ def test_controller_node_stands_without_reference_and_estops(make_cfg, zenoh_cfg
         assert not sim.core.fallen
         assert commands and commands[-1].mode == ControlMode.TORQUE
         reply = control(session, KEYS, "controller", "estop")
-        assert reply["ok"] and reply["faulted"]
+        assert reply["ok"] and reply["estop"]
+        assert control(session, KEYS, "controller", "info")["faulted"]
         n = len(commands)
         assert _wait(lambda: len(commands) > n + 20, 30.0)
         assert commands[-1].mode == ControlMode.DAMPING

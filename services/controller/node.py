@@ -5,9 +5,9 @@ newest one with ``node.reference_input = "latest"``; realtime: the newest, zero-
 Out: MotorCommand(k) answering RobotState(k) (control QoS), ControllerStatus (bulk),
 Events (step_start, touchdown, fall, fault).
 
-ctl ops: reset (clear a fault, stand again), estop (fault -> safe damping command), info.
-An active ``estop`` Event from another service or the operator is an e-stop too
-(``OBEYS_ESTOP``, docs/architecture.md "E-stop").
+ctl ops: reset (clear a fault, stand again), info (and the base's estop, clear_estop).
+On the e-stop (tele/{robot}/estop, docs/architecture.md "E-stop") it faults to its safe
+damping command; only ctl reset makes it stand again (clear_estop alone does not).
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ from services.controller.core import ControllerCore
 
 class ControllerNode(Node):
     SERVICE = "controller"
-    OBEYS_ESTOP = True
 
     def __init__(self, cfg: ControllerConfig, session: Any = None, bus=None) -> None:
         self.core = ControllerCore(cfg)  # model and QP built before any Zenoh
@@ -43,6 +42,7 @@ class ControllerNode(Node):
         else:
             self.ref_in = self.latest_input(self.keys.reference, Reference)
         self._ref: Reference | None = None
+        self.last_tick = -1  # of the last command: the tick an e-stop is reported at
 
     # -- loop -------------------------------------------------------------------------
     def loop_lockstep(self) -> None:
@@ -103,6 +103,7 @@ class ControllerNode(Node):
             state, ref, tick, seq=self.cmd_pub.next_seq(), with_status=want_status
         )
         self.cmd_pub.put(cmd)
+        self.last_tick = tick
         dt = time.perf_counter() - t0
         self.record_tick(dt)
         if want_status and status is not None:
@@ -118,24 +119,23 @@ class ControllerNode(Node):
             self.set_state("active")
 
     # -- control ------------------------------------------------------------------------
-    def on_estop(self, event) -> None:
-        if self.core.faulted:
-            return  # already in the safe state (and its event already sent)
-        self.core.fault("estop")
-        self.set_state("faulted")
-        self.event("estop", active=True, source_event=event.source)
+    def on_estop(self, event) -> int:
+        if not self.core.faulted:  # already in the safe state otherwise
+            self.core.fault("estop")
+            self.set_state("faulted")
+        return self.last_tick
 
     def handle_control(self, op: str, args: dict) -> dict:
         core = self.core
         if op == "reset":
             core.reset()
+            self.clear_estop(by="reset")  # standing again is leaving the e-stop
             self.set_state("active")
             self.event("reset", source_op="reset")
-        elif op == "estop":
-            core.fault("estop")
-            self.event("estop", active=True)
         elif op != "info":
-            raise ValueError(f"unknown op {op!r}; allowed: reset, estop, info, status")
+            raise ValueError(
+                f"unknown op {op!r}; allowed: reset, info, status, estop, clear_estop, start"
+            )
         return {
             "state": core.sm.state,
             "faulted": core.faulted,

@@ -66,32 +66,30 @@ class HmiGatewayNode(Node):
         self.sent_zero_on_exit = False
 
     # -- control --------------------------------------------------------------------
+    def on_estop(self, event) -> int:
+        self.core.estop = True  # the safety filter ramps the force to zero within ramp_s
+        return self.core.last_tick
+
+    def on_clear_estop(self) -> None:
+        self.core.estop = False
+
     def handle_control(self, op: str, args: dict) -> dict:
-        if op == "estop":
-            self.core.estop = True
-            self.event("estop", reason=str(args.get("reason", "ctl")))
-            return {"estop": True}
-        if op == "clear_estop":
-            self.core.estop = False
-            return {"estop": False}
         if op in ("clear_fault", "reset"):
-            self.core.fault = False
-            self.core.estop = self.core.estop and op != "reset"
+            self.core.fault = False  # an e-stop stays: only clear_estop lifts it
             self.set_state("active" if self.link_ok else "ready")
             return {"fault": False}
         if op == "counters":
             return {"counters": dict(self.core.counters)}
         raise ValueError(
-            f"unknown op {op!r}; allowed: estop, clear_estop, clear_fault, reset, counters, status"
+            f"unknown op {op!r}; allowed: estop, clear_estop, clear_fault, reset, counters, "
+            "status, start"
         )
 
     def _drain_events(self) -> None:
         for ev in self.events_in.drain():
             if ev.source == self.name:
                 continue  # our own events come back to us; they are not orders
-            if ev.kind == "estop" and ev.payload.get("active", True):
-                self.core.estop = True  # a cleared e-stop (active false) is not an order
-            elif ev.kind == "fault":
+            if ev.kind == "fault":  # the e-stop has its own key (the node base)
                 self.core.fault = True
 
     # -- time bases -------------------------------------------------------------------

@@ -225,6 +225,12 @@ class PilotNode(Node):
                     self._advance(self.tick + 1 + j, robot)
             self.tick += 1 + missed
 
+    def on_estop(self, event) -> int:
+        # The pilot stands for a person: the e-stop does not stop them. The scenario goes
+        # on (in lockstep it is a clock, and the run still ends on its own); what the
+        # pilot feels is the gateway's haptic force ramping to zero.
+        return self.tick
+
     def handle_control(self, op: str, args: dict) -> dict:
         if op == "scenario_state":
             return {"tick": self.tick, "done": self.core.done}

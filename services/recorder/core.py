@@ -11,8 +11,8 @@ from common.messages import DecodeError, Message, decode_any, to_jsonable
 
 
 def subscriptions(keys: Keys) -> tuple[str, ...]:
-    """Events and health whole; the 1 kHz streams through their recording copies."""
-    return (keys.events, keys.health("*"), keys.rec("**"))
+    """Events, the e-stop and health whole; the 1 kHz streams through their recording copies."""
+    return (keys.events, keys.estop, keys.health("*"), keys.rec("**"))
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,9 @@ ctl ops: engage {on, at_tick}, disengage {at_tick}, reset {tick}, standstill {on
 pilot_stale, pilot_resumed (from the core), fault (lockstep timeouts, from the inputs).
 Health counters: ``engagement`` (0 standby, 1 engaging,
 2 engaged, 3 disengaging).
+
+On the e-stop (tele/{robot}/estop) the HapticCommand asks no force (flag ESTOP) until
+ctl clear_estop; the Reference goes on (the controller holds its safe damping).
 """
 
 from __future__ import annotations
@@ -31,7 +34,9 @@ import logging
 import time
 from typing import Any
 
-from common.messages import HumanState, RobotState
+import numpy as np
+
+from common.messages import HapticFlags, HumanState, RobotState
 from common.node import LockstepTimeout, Node, Pacer
 
 from .config import ReferenceConfig
@@ -69,6 +74,9 @@ class ReferenceNode(Node):
     def _publish(self, out: ReferenceOutput) -> None:
         if out.reference is not None:  # None: standby before the robot's state is known
             self.ref_pub.put(out.reference)
+        if self.estopped:  # no force asked of the pilot (the gateway zeroes it too)
+            flags = out.haptic.flags | HapticFlags.ESTOP
+            out.haptic = out.haptic.replace(force=np.zeros(2), flags=flags)
         self.haptic_pub.put(out.haptic)
         stamp = out.haptic
         for kind, payload in out.events:
@@ -78,6 +86,9 @@ class ReferenceNode(Node):
             elif kind == "pilot_resumed" and self.state == "degraded":
                 self.set_state("active")
         self.last_output = out
+
+    def on_estop(self, event) -> int:
+        return self.stamp
 
     def _human_lockstep(self, tick: int) -> HumanState | None:
         if self.pilot_lost:

@@ -13,9 +13,10 @@ held for
 ``sim.stale_command_s`` (20 ms); older than that the motors go to joint damping. A command
 that answers a state older than the last one published is counted ``late``.
 
-ctl ops: reset {keyframe}, pause, resume, push {force, duration, torque}, estop, clear_estop,
-info. Events: fall, push, estop, reset, fault (physics warnings), info (max_ticks reached).
-An active ``estop`` Event from another service or the operator is an e-stop too.
+ctl ops: reset {keyframe}, pause, resume, push {force, duration, torque}, info (and the base's
+estop, clear_estop). Events: fall, push, reset, fault (physics warnings), info (max_ticks).
+On the e-stop (tele/{robot}/estop) the sim keeps simulating, its joints damped and motor
+commands ignored until ctl clear_estop: the robot settles, the clock keeps running.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ from services.sim.core import SimCore
 
 class SimNode(Node):
     SERVICE = "sim"
-    OBEYS_ESTOP = True
 
     def __init__(self, cfg: SimConfig, session: Any = None, bus=None) -> None:
         self.core = SimCore(cfg)  # before the base: a bad keyframe fails before any Zenoh
@@ -183,12 +183,17 @@ class SimNode(Node):
         if not self.core.events:
             return
         for ev in self.core.pop_events():
+            if ev.kind == "estop":
+                continue  # the node base reports the e-stop and its clearing
             self.event(ev.kind, tick=ev.tick, t=ev.tick * self.core.dt, **ev.payload)
 
     # -- control ------------------------------------------------------------------------
-    def on_estop(self, event) -> None:
-        self.core.estop()  # joint damping until ctl clear_estop; a no-op when already
-        self._publish_events()
+    def on_estop(self, event) -> int:
+        self.core.estop()  # joint damping until ctl clear_estop
+        return self.core.tick
+
+    def on_clear_estop(self) -> None:
+        self.core.clear_estop()
 
     def handle_control(self, op: str, args: dict) -> dict:
         core = self.core
@@ -203,16 +208,12 @@ class SimNode(Node):
                 "tick": core.tick,
                 **core.push(args.get("force"), args.get("duration"), args.get("torque")),
             }
-        elif op == "estop":
-            core.estop()
-        elif op == "clear_estop":
-            core.clear_estop()
         elif op == "info":
             pass
         else:
             raise ValueError(
                 f"unknown op {op!r}; allowed: status, info, reset, pause, resume, push, estop, "
-                "clear_estop"
+                "clear_estop, start"
             )
         self._publish_events()
         return {
