@@ -976,7 +976,9 @@ def control(
                         return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
                     except Exception as exc:
                         return {"ok": False, "error": f"bad reply: {exc}"}
-                return {"ok": False, "error": str(reply.err.payload.to_string())}
+                error = str(reply.err.payload.to_string())
+                if error != "Timeout":  # zenoh's own reply to a query that timed out
+                    return {"ok": False, "error": error}
             if deadline - time.monotonic() <= 0.01 or op == "push":
                 return {"ok": False, "error": f"no reply from {service} within {timeout} s"}
             attempt *= 2

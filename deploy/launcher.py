@@ -865,6 +865,47 @@ def _alive(pid: int) -> bool:
     return True
 
 
+@contextlib.contextmanager
+def standing_stack(
+    out: Path,
+    mode: str = "realtime",
+    pilot: bool = False,
+    sets: Sequence[str] = (),
+    start_timeout: float = 90.0,
+    placement: str = DEFAULT_PLACEMENT,
+) -> Any:
+    """What `up` starts (a router on a free port, every service of compose.yaml, no start
+    gate), for tests and benchmarks: yields the router endpoint once every liveliness
+    token is there; stops the stack in order on exit."""
+    from common.config import ZenohConfig
+    from common.keys import Keys
+    from common.node import LivelinessWatch, open_session
+
+    port = free_port()
+    router = f"tcp/127.0.0.1:{port}"
+    env = compose_env({"TL_ROUTER": router, "TL_ROUTER_LISTEN": router, "TL_OUT": str(out),
+                       "TL_HMI_PORT": str(free_port(socket.SOCK_DGRAM)), "TL_MODE": mode,
+                       "TL_WAIT_FOR_START": "false"})  # fmt: skip
+    plan = plan_stack(env, {"pilot"} if pilot else set(), sets, placement=placement)
+    stack = Stack(env, out / "logs")
+    try:
+        stack.start(next(s for s in plan.specs if s.name == "router"))
+        if not wait_tcp("127.0.0.1", port, 15.0):
+            raise StartError(f"router did not listen on {router}:\n{stack.log_tail('router')}")
+        with open_session(ZenohConfig(connect=[router])) as session:
+            watch = LivelinessWatch(session, Keys(plan.robot))
+            for spec in plan.specs:
+                if spec.name != "router":
+                    stack.start(spec)
+            try:
+                wait_for_liveliness(stack, watch, plan.services, start_timeout)
+            finally:
+                watch.undeclare()
+        yield router
+    finally:
+        stack.stop()
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:  # pragma: no cover - cli fallback
     add_run_arguments(p)
 
