@@ -140,7 +140,7 @@ def estop_main(args: argparse.Namespace) -> int:
 
 
 def add_health_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("service", help="a service name (its liveliness token tele/{robot}/alive/NAME)")
+    p.add_argument("service", help="a service (its token tele/{robot}/alive/NAME) or router")
     p.add_argument("--router", default="tcp/127.0.0.1:7447")
     p.add_argument("--robot", default=ServiceConfig().robot)
     p.add_argument("--timeout", type=float, default=2.0)
@@ -152,6 +152,10 @@ def health_main(args: argparse.Namespace) -> int:
 
     keys = Keys(args.robot)
     end = time.monotonic() + args.timeout
+    if args.service == "router":  # no token of its own: a session to it opens, or raises
+        with _session(args.router):
+            print(f"router: alive ({args.router})")
+        return 0
     with _session(args.router) as session:
         # a fresh session may ask before its router link carries the tokens: ask again
         while not (alive := args.service in alive_services(session, keys, 0.5, args.service)):
