@@ -16,6 +16,7 @@ import argparse
 import contextlib
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -446,6 +447,7 @@ class RunResult:
     events: list[dict[str, Any]]
     out: Path
     cpu_s: dict[str, float] = field(default_factory=dict)
+    started: bool = True  # the clocks started (False: nothing ran, there is nothing to report)
 
 
 def stack_priority(specs: Sequence[ServiceSpec]) -> int:
@@ -527,6 +529,7 @@ def run_stack(
     events: list[dict[str, Any]] = []
     reason = "done"
     ok = False
+    started = False
     node: Node | None = None
     try:
         router_spec = next(s for s in specs if s.name == "router")
@@ -556,6 +559,7 @@ def run_stack(
             if not reply.get("ok"):
                 raise RuntimeError(f"{name} did not start: {reply}")
         node.set_state("active")
+        started = True
         t_run = time.monotonic()
         health: dict[str, Any] = {}
         state: RobotState | None = None
@@ -629,7 +633,7 @@ def run_stack(
     if bad_exit and ok:
         ok = False
         reason = f"non-zero exit codes: {bad_exit}"
-    return RunResult(ok, reason, wall, codes, events, out, cpu)
+    return RunResult(ok, reason, wall, codes, events, out, cpu, started)
 
 
 def _event_dict(ev: Any) -> dict[str, Any]:
@@ -646,9 +650,19 @@ def _print_progress(state: Any, x0: float | None, wall: float, health: dict, dt:
             f"  sim {sim_t:6.1f} s  x {dist:+6.2f} m  vx {state.com_vel[0]:+5.2f} m/s  "
             f"rtf {sim_t / max(wall, 1e-6):4.2f}"
         )
-    states = " ".join(f"{name}:{h.state}" for name, h in sorted(health.items()))
-    end = "\r" if sys.stdout.isatty() else "\n"
-    print(f"{line}  {states}".ljust(120)[:160], end=end, flush=True)
+    print(progress_line(line, health), end="\r" if sys.stdout.isatty() else "\n", flush=True)
+
+
+def progress_line(line: str, health: dict) -> str:
+    """The line and the services' states, cut to the terminal's width (80 columns when
+    it is not a terminal), one column spare so that a carriage return never wraps."""
+    tty = sys.stdout.isatty()
+    width = shutil.get_terminal_size((80, 24)).columns if tty else 80
+    states = [f"{name}:{h.state}" for name, h in sorted(health.items())]
+    odd = [s for s in states if not s.endswith(":active")]
+    tail = "all active" if states and not odd else " ".join(odd)
+    text = f"{line}  {tail}"[: width - 1]
+    return text.ljust(width - 1) if tty else text  # a tty's line overwrites the last one
 
 
 def run_main(args: argparse.Namespace) -> int:
@@ -691,6 +705,10 @@ def run_main(args: argparse.Namespace) -> int:
     except SettingsError as exc:
         print(f"telelocomotion run: {exc}", file=sys.stderr)
         return 2
+    if not result.started:  # nothing ran: no report (a report of nothing reads as a run)
+        print(f"telelocomotion run: did not start ({result.reason.splitlines()[0]}); "
+              f"logs in {out}/logs", file=sys.stderr)  # fmt: skip
+        return 1
     print(
         f"run ended: {result.reason} (wall {result.wall_time_s:.1f} s); exit codes "
         + ", ".join(f"{k}={v}" for k, v in result.exit_codes.items())

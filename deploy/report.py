@@ -9,6 +9,7 @@ import argparse
 import itertools
 import json
 import math
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -448,6 +449,21 @@ def _swing_prediction(a: Any, ref: Series, human: Series) -> None:
 # ----------------------------------------------------------------------------------------
 # Report
 # ----------------------------------------------------------------------------------------
+def recorded_mode(run: Path) -> str:
+    """The mode the run folder's services ran in: run.json's, else the sim's resolved
+    config (config/sim.toml), else "unknown" (never a guess that reads as a fact)."""
+    try:
+        mode = json.loads((run / "run.json").read_text()).get("mode")
+        if mode:
+            return str(mode)
+    except (OSError, ValueError):
+        pass
+    try:
+        return str(tomllib.loads((run / "config" / "sim.toml").read_text())["timing"]["mode"])
+    except (OSError, ValueError, KeyError):
+        return "unknown"
+
+
 def write_report(run: Path, **meta: Any) -> dict[str, Any]:
     run = Path(run)
     cfg = ServiceConfig()
@@ -472,7 +488,7 @@ def write_report(run: Path, **meta: Any) -> dict[str, Any]:
     wall = float(meta.get("wall_time_s", float("nan")))
     metrics = {
         "scenario": scenario,
-        "mode": meta.get("mode", "lockstep"),
+        "mode": meta.get("mode") or recorded_mode(run),
         "sim_time_s": metrics.pop("sim_time_s"),
         "wall_time_s": wall,
         "rtf": _rtf(by_kind.get("RobotState", [])),
@@ -584,7 +600,7 @@ def report_main(args: argparse.Namespace) -> int:
     m = write_report(
         run,
         scenario=old.get("scenario"),
-        mode=old.get("mode", "lockstep"),
+        mode=old.get("mode"),  # None: the run's own record says
         wall_time_s=old.get("wall_time_s", float("nan")),
         exit_codes=old.get("exit_codes", {}),
         reason=old.get("end_reason", ""),

@@ -41,7 +41,8 @@ def status_main(args: argparse.Namespace) -> int:
         watch.undeclare()
     names = sorted(set(latest) | alive)
     if not names:
-        print(f"no service answers on {args.router} (namespace {keys.ns})")
+        print(f"telelocomotion status: no service answers on {args.router} (namespace "
+              f"{keys.ns}); is a stack up? `telelocomotion up`", file=sys.stderr)  # fmt: skip
         return 1
     print(
         f"{'service':<12} {'alive':<6} {'state':<10} {'rate Hz':>8} {'p50 us':>8} "
