@@ -113,7 +113,11 @@ def add_estop_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reason", default="operator")
 
 
-ESTOP_REPEATS = 5  # the e-stop goes out this many times, 20 ms apart (it is idempotent)
+# The e-stop goes out this many times, ESTOP_SPACING_S apart (it is idempotent): the first
+# put reaches the subscribers whose routes the fresh session knows, the repeats the ones
+# learnt in the next ~100 ms (a standing stack's recorder took 4 of 5 at 20 ms apart).
+ESTOP_REPEATS = 5
+ESTOP_SPACING_S = 0.05
 ESTOP_ROUTE_S = 1.0  # how long to wait for a subscriber's route before sending anyway
 
 
@@ -133,7 +137,7 @@ def estop_main(args: argparse.Namespace) -> int:
         for _ in range(ESTOP_REPEATS):
             pub.put(Event(seq=pub.next_seq(), kind="estop", source="operator",
                           payload={"active": True, "reason": args.reason}))  # fmt: skip
-            time.sleep(0.02)
+            time.sleep(ESTOP_SPACING_S)
         pub.undeclare()
     where = "" if alive else " (no subscriber was seen: is a stack up?)"
     print(f"e-stop sent on {keys.estop} ({ESTOP_REPEATS} times){where}")
