@@ -85,12 +85,15 @@ def test_estop_command_stops_sim_controller_and_gateway(three, router_endpoint):
     assert _wait(lambda: sim.core.estopped and controller.core.faulted and gateway.core.estop)
     assert controller.core.fault_reason == "estop"
     time.sleep(0.5)  # would an e-stop bounce between the services?
-    # the operator's repeats on the e-stop key, and nobody else's
-    assert _by_source(orders.drain()) == {"operator": ESTOP_REPEATS}
+    # the operator's repeats on the e-stop key, and nobody else's (a fresh session's first
+    # put may miss a subscriber whose route it has not learnt yet: the repeats are for that)
+    orders_seen = _by_source(orders.drain())
+    assert set(orders_seen) == {"operator"} and orders_seen["operator"] >= ESTOP_REPEATS - 1
     # each service reports it once, on the events key
     assert _by_source(events.drain()) == {"sim": 1, "controller": 1, "hmi_gateway": 1}
     for n in (sim, controller, gateway):
-        assert n.counters["estopped"] == 1 and n.counters["estop_received"] == ESTOP_REPEATS
+        assert n.counters["estopped"] == 1
+        assert ESTOP_REPEATS - 1 <= n.counters["estop_received"] <= ESTOP_REPEATS
 
 
 def test_ctl_estop_on_one_service_stops_every_service_and_clearing_is_per_service(three):
