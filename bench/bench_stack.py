@@ -34,7 +34,7 @@ def _latencies(mcap: Path) -> list[Row]:
     by = load_by_kind(mcap)
 
     def times(kind: str, topic_end: str) -> dict[int, int]:
-        return {m["tick"]: m["_log_ns"] for m in by[kind] if m["_topic"].endswith(topic_end)}
+        return {m["tick"]: m["_recv_ns"] for m in by[kind] if m["_topic"].endswith(topic_end)}
 
     human = times("HumanState", "/human/state")
     cmd = times("MotorCommand", "/robot/command")
@@ -151,7 +151,7 @@ def _realtime_chain(mcap: Path) -> list[Row]:
     by = load_by_kind(mcap)
 
     def times(kind: str, topic_end: str) -> np.ndarray:
-        return np.sort([m["_log_ns"] for m in by[kind] if m["_topic"].endswith(topic_end)])
+        return np.sort([m["_recv_ns"] for m in by[kind] if m["_topic"].endswith(topic_end)])
 
     human = times("HumanState", "/human/state")
     ref = times("Reference", "/reference")

@@ -1,8 +1,10 @@
-"""The recording format: MCAP with JSON messages and JSON schemas (Foxglove-friendly).
+"""The recording format: MCAP, each message as JSON with a JSON schema on its original topic.
 
-Written by services/recorder, read by the report, the video renderer and tests.
-Reading tolerates a truncated file (a killed recorder): everything up to the last
-complete chunk is returned.
+Written by services/recorder, next to the Foxglove channels of common/foxglove_view.py
+(which the readers here skip); read by telelocomotion.load_run, the report, the video
+renderer and tests. Time base: log_time is sim time (the message's t), publish_time the
+recorder's wall-clock receive time. Reading tolerates a truncated file (a killed
+recorder): everything up to the last complete chunk is returned.
 """
 
 from __future__ import annotations
@@ -50,12 +52,14 @@ def json_schema(cls: type[Message]) -> dict[str, Any]:
 class Record:
     topic: str
     kind: str
-    log_time_ns: int
+    log_time_ns: int  # sim time
+    recv_ns: int  # the recorder's wall clock
     data: dict[str, Any]
 
 
 def read_records(path: str | Path) -> Iterator[Record]:
-    """Every message in an MCAP recording, in file order; stops quietly at a truncated end."""
+    """Every recorded message (a kind of common.messages) in file order, not the Foxglove
+    channels; stops quietly at a truncated end."""
     from mcap.stream_reader import StreamReader
 
     schemas: dict[int, str] = {}
@@ -77,22 +81,24 @@ def read_records(path: str | Path) -> Iterator[Record]:
                 channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
             elif name == "Message":
                 topic, kind = channels.get(rec.channel_id, ("", ""))
+                if kind not in BY_KIND:
+                    continue
                 try:
                     data = json.loads(rec.data)
                 except ValueError:
                     continue
-                yield Record(topic, kind, rec.log_time, data)
+                yield Record(topic, kind, rec.log_time, rec.publish_time, data)
 
 
 def load_by_kind(path: str | Path) -> dict[str, list[dict[str, Any]]]:
     """Messages grouped by kind (HumanState, RobotState, ...), each a JSON dict.
 
-    Each dict also holds ``_log_ns``, the recorder's wall-clock receive time, and
+    Each dict also holds ``_recv_ns``, the recorder's wall-clock receive time, and
     ``_topic``, the key it was published on.
     """
     out: dict[str, list[dict[str, Any]]] = {kind: [] for kind in BY_KIND}
     for rec in read_records(path):
-        rec.data["_log_ns"] = rec.log_time_ns
+        rec.data["_recv_ns"] = rec.recv_ns
         rec.data["_topic"] = rec.topic
         out.setdefault(rec.kind, []).append(rec.data)
     return out

@@ -503,7 +503,7 @@ def _rtf(states: list[dict[str, Any]]) -> float:
     if len(states) < 2:
         return float("nan")
     ticks = [s["tick"] for s in states]
-    times = [s.get("_log_ns") for s in states]
+    times = [s.get("_recv_ns") for s in states]
     if None in times:
         return float("nan")
     return (ticks[-1] - ticks[0]) * DT / max((times[-1] - times[0]) * 1e-9, 1e-9)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from common.config import RecordConfig, ServiceConfig
-from common.messages import Event, RobotState
+from common.messages import BY_KIND, Event, RobotState
 from common.node import LivelinessWatch, Node, declare_publisher
 from common.recording import load_by_kind, read_records
 from services.recorder.config import RecorderConfig, RecorderTable
@@ -71,12 +71,16 @@ def test_records_json_with_schemas_and_decimates(make_cfg, tmp_path) -> None:
     with path.open("rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
-        schemas = {s.name: json.loads(s.data) for s in summary.schemas.values()}
-        assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
-        assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+        recorded = {s.id: s for s in summary.schemas.values() if s.name in BY_KIND}
+        schemas = {s.name: json.loads(s.data) for s in recorded.values()}
+        assert {s.encoding for s in recorded.values()} == {"jsonschema"}
+        encodings = {
+            c.message_encoding for c in summary.channels.values() if c.schema_id in recorded
+        }
+        assert encodings == {"json"}  # the Foxglove channels are protobuf (test_foxglove.py)
     schema = schemas["RobotState"]
     sample = by_kind["RobotState"][0]
-    assert set(schema["required"]) == set(sample) - {"_log_ns", "_topic"}
+    assert set(schema["required"]) == set(sample) - {"_recv_ns", "_topic"}
     assert schema["properties"]["qpos"]["minItems"] == 17
 
 
@@ -132,4 +136,4 @@ def test_a_message_stamped_before_its_clock_is_recorded_at_zero() -> None:
 
     keys = Keys("tello")
     rec = convert(keys, keys.haptic, HapticCommand(tick=-1, t=-0.001).to_bytes())
-    assert rec.publish_time_ns == 0 and b'"t":-0.001' in rec.data
+    assert rec.log_time_ns == 0 and b'"t":-0.001' in rec.data

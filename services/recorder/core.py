@@ -20,17 +20,29 @@ class Converted:
     topic: str
     kind: str
     data: bytes
-    publish_time_ns: int
+    log_time_ns: int  # sim time (the message's t), the recording's one time base
+    msg: Message
+
+
+def sim_time_ns(t: float) -> int:
+    """MCAP times are unsigned: a message stamped before its clock began (t < 0, e.g. the
+    reference before the robot's time is known) is recorded at 0, its own t kept in data."""
+    return int(t * 1e9) if t > 0.0 else 0
 
 
 def convert(keys: Keys, key: str, payload: bytes) -> Converted:
     """A wire message as recorded JSON, on its original topic. Raises DecodeError."""
     msg: Message = decode_any(payload)
     data = orjson.dumps(to_jsonable(msg))  # 30x faster than json.dumps on these arrays
-    # MCAP times are unsigned: a message stamped before its clock began (t < 0, e.g. the
-    # reference before the robot's time is known) is recorded at 0, its own t kept in data
-    publish = int(msg.t * 1e9) if msg.t > 0.0 else 0
-    return Converted(topic=keys.unrec(key), kind=msg.KIND, data=data, publish_time_ns=publish)
+    return Converted(keys.unrec(key), msg.KIND, data, sim_time_ns(msg.t), msg)
 
 
-__all__ = ["Converted", "DecodeError", "convert", "subscriptions"]
+__all__ = ["Converted", "DecodeError", "convert", "sim_time_ns", "subscriptions"]
+
+
+TIME_BASE = {
+    "log_time": "sim time: the message's t in ns (t < 0 recorded at 0); Foxglove's clock "
+    "reads 1970-01-01 00:00:00 + sim seconds",
+    "publish_time": "the recorder's wall-clock receive time, ns since the Unix epoch",
+    "tick": "the 1 kHz step number in each message (t = tick * 0.001 s)",
+}

@@ -1,22 +1,21 @@
 """Recorder node: writes the session to an MCAP file.
 
 It subscribes to events, health and the publishers' recording copies of the 1 kHz streams
-(tele/{robot}/rec/**, see common/node.py) and records each on its original topic.
+(tele/{robot}/rec/**, see common/node.py) and hands each payload to a SessionWriter
+(services/recorder/writer.py): the message on its original topic, plus what Foxglove shows
+of it, the robot's MJCF as attachments and the run's record as metadata.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
-
-from common.messages import BY_KIND, DecodeError
+from common.messages import DecodeError
 from common.node import Node, Subscription
-from common.recording import MESSAGE_ENCODING, SCHEMA_ENCODING, json_schema
 from services.recorder.config import RecorderConfig
-from services.recorder.core import convert, subscriptions
+from services.recorder.core import subscriptions
+from services.recorder.writer import SessionWriter
 
 STOP_DRAIN_S = 1.0  # at most this long writing the backlog at stop (Node.main joins 1.5 s)
 
@@ -48,37 +47,21 @@ class RecorderNode(Node):
         self.path = Path(rc.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = _FlushingFile(self.path)
-        compression = {
-            "zstd": CompressionType.ZSTD,
-            "lz4": CompressionType.LZ4,
-            "none": CompressionType.NONE,
-        }.get(rc.compression)
-        if compression is None:
-            raise ValueError(
-                f"recorder.compression {rc.compression!r}: allowed values: zstd, lz4, none"
-            )
-        self.writer = Writer(self._file, chunk_size=rc.chunk_kib * 1024, compression=compression)
-        self.writer.start(profile="", library="telelocomotion recorder")
-        self._schema_ids = {
-            kind: self.writer.register_schema(
-                name=kind, encoding=SCHEMA_ENCODING, data=json.dumps(json_schema(cls)).encode()
-            )
-            for kind, cls in BY_KIND.items()
-        }
-        self._channels: dict[tuple[str, str], int] = {}
+        try:
+            self.session_writer = SessionWriter(
+                self._file, cfg, chunk_kib=rc.chunk_kib, compression=rc.compression,
+                foxglove=rc.foxglove, scene_hz=rc.scene_hz, run_folder=self.path.parent,
+            )  # fmt: skip
+        except ValueError:
+            self._file.close()
+            raise
         self.subs = [
             Subscription(self.session, key, capacity=65536) for key in subscriptions(self.keys)
         ]
-        self.written = 0
 
-    def _channel(self, topic: str, kind: str) -> int:
-        cid = self._channels.get((topic, kind))
-        if cid is None:
-            cid = self.writer.register_channel(
-                topic=topic, message_encoding=MESSAGE_ENCODING, schema_id=self._schema_ids[kind]
-            )
-            self._channels[(topic, kind)] = cid
-        return cid
+    @property
+    def written(self) -> int:
+        return self.session_writer.written
 
     def _write_pending(self) -> int:
         n = 0
@@ -87,17 +70,9 @@ class RecorderNode(Node):
             if not payload:
                 continue
             try:
-                rec = convert(self.keys, key, payload)
+                self.session_writer.write(key, payload)
             except DecodeError:
                 self.count("rejected")
-                continue
-            self.writer.add_message(
-                self._channel(rec.topic, rec.kind),
-                log_time=time.time_ns(),
-                data=rec.data,
-                publish_time=rec.publish_time_ns,
-            )
-            self.written += 1
         return n
 
     def loop(self) -> None:
@@ -129,5 +104,5 @@ class RecorderNode(Node):
                 time.sleep(0.02)
         for sub in self.subs:
             sub.undeclare()
-        self.writer.finish()
+        self.session_writer.finish()
         self._file.close()

@@ -1,0 +1,529 @@
+"""What Foxglove shows of a session: frames, a 3D scene and flat plot fields. Pure (no I/O).
+
+The recorder writes these next to the recorded messages (docs/analysis.md, "Channels"):
+
+- ``/tf``: ``foxglove.FrameTransforms``, every body of the MuJoCo model in its parent's
+  frame (the torso in ``world``), from RobotState's qpos through mj_kinematics;
+- ``/scene``: ``foxglove.SceneUpdate`` with the same RobotStates (both at most
+  ``scene_hz`` in sim time): the feet (green in contact), CoM, DCM
+  (on the ground), the planned foothold and the reference CoM (latest Reference), the
+  controller's CoP and shifted foothold (latest ControllerStatus), the support polygon and
+  one arrow per contact force;
+- ``/robot_model``: ``foxglove.SceneUpdate`` once, the model's visual geoms as primitives
+  locked to the body frames (the MJCF itself is an MCAP attachment);
+- ``/plot/<topic>``: each 1 kHz message with its arrays as flat named numbers
+  (``left_foot_z``, ``left_knee``, ``tau_left_m1``, ...), JSON.
+
+Foxglove messages are protobuf (schemas and encoding from the foxglove-sdk package);
+every timestamp is sim time, like the recording's log_time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import foxglove.messages as fm
+import mujoco
+import numpy as np
+import orjson
+
+from common.keys import Keys
+from common.kinematics import WORLD_FRAME, Kinematics
+from common.messages import (
+    BY_KIND,
+    CONTACT_POINTS,
+    SIDES,
+    ControllerStatus,
+    Message,
+    Reference,
+    RobotState,
+)
+from common.robot import MOTORS, RobotModel
+
+TF_TOPIC = "/tf"
+SCENE_TOPIC = "/scene"
+MODEL_TOPIC = "/robot_model"
+PLOT_PREFIX = "/plot/"
+FLAT_KINDS = (
+    "HumanState",
+    "HapticCommand",
+    "Reference",
+    "RobotState",
+    "MotorCommand",
+    "ControllerStatus",
+)
+CONTACT_MIN_N = 1.0  # a contact point pushing at least this hard is in the support polygon
+FORCE_M_PER_N = 0.002  # arrow length per newton (the robot's weight: 0.31 m)
+FLAT_SCHEMA_PREFIX = "telelocomotion.flat."
+
+_FRAME_TRANSFORMS = fm.FrameTransforms.get_schema()
+_SCENE_UPDATE = fm.SceneUpdate.get_schema()
+
+
+@dataclass(frozen=True)
+class SchemaDef:
+    name: str
+    encoding: str  # "protobuf" or "jsonschema"
+    data: bytes
+    message_encoding: str  # "protobuf" or "json"
+
+
+FOXGLOVE_SCHEMAS = {
+    s.name: SchemaDef(s.name, s.encoding, bytes(s.data), "protobuf")
+    for s in (_FRAME_TRANSFORMS, _SCENE_UPDATE)
+}
+
+
+@dataclass(frozen=True)
+class ViewMessage:
+    topic: str
+    schema: str  # a key of FoxgloveView.schemas
+    data: bytes
+    log_time_ns: int
+
+
+# ----------------------------------------------------------------------------------------
+# Flat named fields
+# ----------------------------------------------------------------------------------------
+_AXES = {2: ("x", "y"), 3: ("x", "y", "z"), 4: ("qw", "qx", "qy", "qz")}
+_WRENCH = ("fx", "fy", "fz", "mx", "my", "mz")
+
+
+def _qpos_names(model: mujoco.MjModel) -> list[str]:
+    names = [""] * model.nq
+    for j in range(model.njnt):
+        adr, name = model.jnt_qposadr[j], model.joint(j).name
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            for k, a in enumerate(("x", "y", "z", "qw", "qx", "qy", "qz")):
+                names[adr + k] = f"base_{a}"
+        else:
+            names[adr] = name
+    return names
+
+
+def _qvel_names(model: mujoco.MjModel) -> list[str]:
+    names = [""] * model.nv
+    for j in range(model.njnt):
+        adr, name = model.jnt_dofadr[j], model.joint(j).name
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            for k, a in enumerate(("vx", "vy", "vz", "wx", "wy", "wz")):
+                names[adr + k] = f"base_{a}"
+        else:
+            names[adr] = f"{name}_vel"
+    return names
+
+
+def _axes(field_name: str, n: int) -> tuple[str, ...]:
+    base = _AXES.get(n)
+    if base is None:
+        return tuple(str(i) for i in range(n))
+    return tuple("v" + a for a in base) if field_name.endswith("vel") else base
+
+
+def _element_names(f: dataclasses.Field, model: mujoco.MjModel) -> list[str]:
+    """The flat name of each element of array field ``f`` (C order)."""
+    name, shape = f.name, f.metadata["shape"]
+    stem = name.removesuffix("_pos").removesuffix("_vel").removesuffix("_quat")
+    if name == "qpos":
+        return _qpos_names(model)
+    if name == "qvel":
+        return _qvel_names(model)
+    if name in ("motor_torque", "torque"):
+        return [f"tau_{m}" for m in MOTORS]
+    if name == "torso_rpy":
+        return ["torso_roll", "torso_pitch", "torso_yaw"]
+    if name.startswith("wrench"):
+        return [f"{name}_{a}" for a in _WRENCH]
+    if name.startswith("hwr_"):
+        return [f"{name}_x", f"{name}_xdot"]
+    if len(shape) == 1 and shape[0] in (2, 4) and f.metadata["dtype"].kind == "b":
+        rows = SIDES if shape[0] == 2 else CONTACT_POINTS
+        return [f"{r}_{name}" for r in rows]
+    if len(shape) == 2:
+        rows = SIDES if shape[0] == 2 else CONTACT_POINTS
+        if name == "contact_force":
+            return [f"{r}_f{a}" for r in rows for a in ("x", "y", "z")]
+        return [f"{r}_{stem}_{a}" for r in rows for a in _axes(name, shape[1])]
+    return [f"{stem}_{a}" for a in _axes(name, shape[0])]
+
+
+@dataclass(frozen=True)
+class _FlatLayout:
+    scalars: tuple[str, ...]
+    arrays: tuple[tuple[str, tuple[str, ...]], ...]
+    extra: tuple[str, ...]  # derived numbers (dcm_x, ...)
+
+    def names(self) -> list[str]:
+        return [*self.scalars, *(n for _, names in self.arrays for n in names), *self.extra]
+
+
+def _flat_layout(cls: type[Message], model: mujoco.MjModel) -> _FlatLayout:
+    scalars, arrays = [], []
+    for f in dataclasses.fields(cls):
+        if "shape" in f.metadata:
+            arrays.append((f.name, tuple(_element_names(f, model))))
+        elif str(f.type).split("[")[0] != "dict":  # payloads and counters: not plottable
+            scalars.append(f.name)
+    extra = ("dcm_x", "dcm_y") if cls in (RobotState, Reference) else ()
+    return _FlatLayout(tuple(scalars), tuple(arrays), extra)
+
+
+_JSON_TYPE = {"int": "integer", "float": "number", "bool": "boolean", "str": "string"}
+
+
+def _flat_schema(cls: type[Message], layout: _FlatLayout) -> dict[str, Any]:
+    props: dict[str, Any] = {}
+    types = {f.name: str(f.type) for f in dataclasses.fields(cls)}
+    for name in layout.scalars:
+        props[name] = {"type": _JSON_TYPE[types[name]]}
+    dtypes = {f.name: f.metadata["dtype"] for f in dataclasses.fields(cls) if "shape" in f.metadata}
+    for field_name, names in layout.arrays:
+        kind = "boolean" if dtypes[field_name].kind == "b" else "number"
+        props.update((n, {"type": kind}) for n in names)
+    for n in layout.extra:
+        props[n] = {"type": "number"}
+    return {"title": FLAT_SCHEMA_PREFIX + cls.KIND, "type": "object", "properties": props}
+
+
+# ----------------------------------------------------------------------------------------
+# The view
+# ----------------------------------------------------------------------------------------
+def _ts(t: float) -> fm.Timestamp:
+    ns = max(0, int(t * 1e9))
+    return fm.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+
+def _v3(p: Any) -> fm.Vector3:
+    x, y, z = p.tolist() if isinstance(p, np.ndarray) else p
+    return fm.Vector3(x=x, y=y, z=z)
+
+
+def _quat(q: Any) -> fm.Quaternion:  # MuJoCo (w, x, y, z)
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
+    return fm.Quaternion(x=x, y=y, z=z, w=w)
+
+
+_IDENTITY = (1.0, 0.0, 0.0, 0.0)
+
+
+def _pose(p: Any, q: Any = _IDENTITY) -> fm.Pose:
+    return fm.Pose(position=_v3(p), orientation=_quat(q))
+
+
+def _color(r: float, g: float, b: float, a: float = 1.0) -> fm.Color:
+    return fm.Color(r=r, g=g, b=b, a=a)
+
+
+def _x_to(d: Any) -> tuple[float, float, float, float]:
+    """The (w, x, y, z) rotation taking +x onto unit vector d (ArrowPrimitive points along x).
+
+    Half-way quaternion: (1 + d.x, x cross d) normalised; plain floats (numpy's cross costs
+    30 us a call)."""
+    dx, dy, dz = d
+    w, y, z = 1.0 + dx, -dz, dy  # x cross d = (0, -dz, dy)
+    n = math.sqrt(w * w + y * y + z * z)
+    if n < 1e-9:  # d = -x: half a turn about z
+        return (0.0, 0.0, 0.0, 1.0)
+    return (w / n, 0.0, y / n, z / n)
+
+
+def _hull(points: np.ndarray) -> np.ndarray:
+    """The contact points in order around their centroid (at most 4: the convex outline)."""
+    if len(points) < 3:
+        return points
+    c = points.mean(axis=0)
+    return points[np.argsort(np.arctan2(points[:, 1] - c[1], points[:, 0] - c[0]))]
+
+
+GREEN, GREY = _color(0.2, 0.8, 0.3, 0.9), _color(0.5, 0.5, 0.5, 0.6)
+RED, BLUE, ORANGE = _color(0.9, 0.2, 0.2), _color(0.2, 0.4, 1.0), _color(1.0, 0.6, 0.1, 0.8)
+
+
+class FoxgloveView:
+    """Turns recorded messages into Foxglove channels; keeps the latest Reference and
+    ControllerStatus to draw with each RobotState."""
+
+    def __init__(
+        self, keys: Keys, robot: RobotModel, omega: float, scene_hz: float = 100.0
+    ) -> None:
+        self.keys = keys
+        # /tf and /scene at most this often in sim time (0: every RobotState): a 3D view
+        # needs no more, and they are 90 % of the recorder's cost at full rate
+        self._scene_period_ns = int(1e9 / scene_hz) if scene_hz > 0 else 0
+        self._last_scene_ns = -(2**62)
+        self.robot = robot
+        self.omega = omega
+        self.kin = Kinematics(robot)
+        model = robot.model
+        self._flat = {k: _flat_layout(BY_KIND[k], model) for k in FLAT_KINDS}
+        self.schemas: dict[str, SchemaDef] = dict(FOXGLOVE_SCHEMAS)
+        for kind, layout in self._flat.items():
+            name = FLAT_SCHEMA_PREFIX + kind
+            data = orjson.dumps(_flat_schema(BY_KIND[kind], layout))
+            self.schemas[name] = SchemaDef(name, "jsonschema", data, "json")
+        self._reference: Reference | None = None
+        self._status: ControllerStatus | None = None
+        # the foot's visual box (tello.xml), drawn green in contact
+        is_box = model.geom_type == mujoco.mjtGeom.mjGEOM_BOX
+        foot_box = np.flatnonzero(is_box & (model.geom_bodyid == robot.foot_body_ids[0]))
+        self._foot_size = 2 * model.geom_size[foot_box[0]]
+        self._by_kind: dict[str, Callable[[str, Message], list[ViewMessage]]] = {
+            "RobotState": self._robot_state,
+            "Reference": self._remember,
+            "ControllerStatus": self._remember,
+        }
+
+    # -- flat fields --------------------------------------------------------------------
+    def plot_topic(self, topic: str) -> str:
+        return PLOT_PREFIX + topic.removeprefix(self.keys.ns + "/")
+
+    def flat(self, msg: Message) -> dict[str, Any]:
+        layout = self._flat[msg.KIND]
+        d = msg.__dict__
+        out: dict[str, Any] = {name: d[name] for name in layout.scalars}
+        for field_name, names in layout.arrays:
+            out.update(zip(names, np.ravel(d[field_name]).tolist(), strict=True))
+        if layout.extra:
+            dcm = msg.com_pos[:2] + msg.com_vel[:2] / self.omega
+            out["dcm_x"], out["dcm_y"] = float(dcm[0]), float(dcm[1])
+        return out
+
+    # -- per message --------------------------------------------------------------------
+    def update(self, topic: str, msg: Message) -> list[ViewMessage]:
+        """The Foxglove messages that ``msg`` (recorded on ``topic``) adds."""
+        if msg.KIND not in self._flat:
+            return []
+        log = max(0, int(msg.t * 1e9))
+        out = [
+            ViewMessage(
+                self.plot_topic(topic),
+                FLAT_SCHEMA_PREFIX + msg.KIND,
+                orjson.dumps(self.flat(msg)),
+                log,
+            )
+        ]
+        handler = self._by_kind.get(msg.KIND)
+        if handler is not None:
+            out += handler(topic, msg)
+        return out
+
+    def _remember(self, topic: str, msg: Message) -> list[ViewMessage]:
+        if isinstance(msg, Reference):
+            self._reference = msg
+        elif isinstance(msg, ControllerStatus):
+            self._status = msg
+        return []
+
+    def _robot_state(self, topic: str, msg: Message) -> list[ViewMessage]:
+        assert isinstance(msg, RobotState)
+        log = max(0, int(msg.t * 1e9))
+        if msg.tick < 0 or log - self._last_scene_ns < self._scene_period_ns:
+            return []
+        self._last_scene_ns = log
+        return [
+            ViewMessage(TF_TOPIC, _FRAME_TRANSFORMS.name, self.transforms(msg).encode(), log),
+            ViewMessage(SCENE_TOPIC, _SCENE_UPDATE.name, self.scene(msg).encode(), log),
+        ]
+
+    def transforms(self, msg: RobotState) -> fm.FrameTransforms:
+        poses = self.kin.poses(msg.qpos)
+        ts = _ts(msg.t)
+        return fm.FrameTransforms(
+            transforms=[
+                fm.FrameTransform(
+                    timestamp=ts,
+                    parent_frame_id=parent,
+                    child_frame_id=name,
+                    translation=_v3(p),
+                    rotation=_quat(q),
+                )
+                for name, parent, p, q in zip(
+                    self.kin.names,
+                    self.kin.parents,
+                    poses.local_pos.tolist(),
+                    poses.local_quat.tolist(),
+                    strict=True,
+                )
+            ]
+        )
+
+    def scene(self, msg: RobotState) -> fm.SceneUpdate:
+        ts = _ts(msg.t)
+        contacts = self.kin.data.site_xpos[self.robot.contact_site_ids].copy()  # poses() ran
+        fz = msg.contact_force[:, 2]
+        on = fz > CONTACT_MIN_N
+
+        def entity(id_: str, **prims: Any) -> fm.SceneEntity:
+            return fm.SceneEntity(timestamp=ts, frame_id=WORLD_FRAME, id=id_, **prims)
+
+        feet = [
+            fm.CubePrimitive(
+                pose=_pose(msg.foot_pos[s], msg.foot_quat[s]),
+                size=_v3(self._foot_size),
+                color=GREEN if on[2 * s : 2 * s + 2].any() else GREY,
+            )
+            for s in range(2)
+        ]
+        dcm = msg.com_pos[:2] + msg.com_vel[:2] / self.omega
+        entities = [
+            entity("feet", cubes=feet),
+            entity("com", spheres=[fm.SpherePrimitive(pose=_pose(msg.com_pos),
+                                                      size=_v3((0.05,) * 3), color=RED)]),
+            entity("dcm", spheres=[fm.SpherePrimitive(pose=_pose((dcm[0], dcm[1], 0.0)),
+                                                      size=_v3((0.04,) * 3), color=BLUE)]),
+        ]  # fmt: skip
+        arrows = []
+        for p, f in zip(contacts[on].tolist(), msg.contact_force[on].tolist(), strict=True):
+            n = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
+            length = n * FORCE_M_PER_N
+            arrows.append(
+                fm.ArrowPrimitive(
+                    pose=_pose(p, _x_to((f[0] / n, f[1] / n, f[2] / n))),
+                    shaft_length=0.8 * length,
+                    shaft_diameter=0.008,
+                    head_length=0.2 * length,
+                    head_diameter=0.02,
+                    color=ORANGE,
+                )
+            )
+        entities.append(entity("contact_forces", arrows=arrows))
+        outline = _hull(contacts[on])
+        entities.append(
+            entity(
+                "support_polygon",
+                lines=[
+                    fm.LinePrimitive(
+                        type=fm.LinePrimitiveLineType.LineLoop,
+                        pose=_pose((0.0, 0.0, 0.0)),
+                        thickness=0.006,
+                        points=[fm.Point3(x=float(p[0]), y=float(p[1]), z=0.001) for p in outline],
+                        color=GREEN,
+                    )
+                ]
+                if len(outline)
+                else [],
+            )
+        )
+        entities += self._planned(entity)
+        return fm.SceneUpdate(entities=entities)
+
+    def _planned(self, entity: Callable[..., fm.SceneEntity]) -> list[fm.SceneEntity]:
+        """The latest Reference's foothold and CoM, the latest ControllerStatus's CoP and
+        shifted foothold (none before the first of each arrives)."""
+        out = []
+        ref, status = self._reference, self._status
+        if ref is not None:
+            fh = ref.foothold
+            out.append(
+                entity(
+                    "planned_foothold",
+                    cylinders=[
+                        fm.CylinderPrimitive(
+                            pose=_pose((fh[0], fh[1], 0.002)),
+                            size=_v3((0.06, 0.06, 0.004)),
+                            color=_color(1.0, 0.85, 0.1, 0.9),
+                        )
+                    ],
+                )
+            )
+            out.append(
+                entity(
+                    "reference_com",
+                    spheres=[
+                        fm.SpherePrimitive(
+                            pose=_pose(ref.com_pos),
+                            size=_v3((0.03,) * 3),
+                            color=_color(0.9, 0.5, 0.9, 0.8),
+                        )
+                    ],
+                )
+            )
+        if status is not None:
+            cop = status.cop
+            prims: dict[str, Any] = {
+                "spheres": [
+                    fm.SpherePrimitive(
+                        pose=_pose((cop[0], cop[1], 0.0)),
+                        size=_v3((0.025,) * 3),
+                        color=_color(0.1, 0.1, 0.1, 0.9),
+                    )
+                ]
+            }
+            out.append(entity("controller_cop", **prims))
+            if ref is not None and np.any(status.foothold_shift):
+                fh = ref.foothold + status.foothold_shift
+                out.append(
+                    entity(
+                        "shifted_foothold",
+                        cylinders=[
+                            fm.CylinderPrimitive(
+                                pose=_pose((fh[0], fh[1], 0.003)),
+                                size=_v3((0.06, 0.06, 0.004)),
+                                color=_color(1.0, 0.3, 0.1, 0.9),
+                            )
+                        ],
+                    )
+                )
+        return out
+
+    # -- once ---------------------------------------------------------------------------
+    def model_scene(self) -> ViewMessage:
+        """The model's visual geoms as primitives, each entity locked to its body's frame."""
+        model = self.robot.model
+        by_body: dict[int, dict[str, list]] = {}
+        for g in range(model.ngeom):
+            body = int(model.geom_bodyid[g])
+            if body == 0 or model.geom_group[g] > 2 or model.geom_rgba[g, 3] == 0:
+                continue  # the floor, collision geoms (group 3), hidden ones
+            prims = by_body.setdefault(body, {"cubes": [], "spheres": [], "cylinders": []})
+            _geom_primitives(model, g, prims)
+        entities = [
+            fm.SceneEntity(
+                timestamp=_ts(0.0),
+                frame_id=model.body(b).name,
+                id=f"body/{model.body(b).name}",
+                frame_locked=True,
+                **prims,
+            )
+            for b, prims in sorted(by_body.items())
+        ]
+        data = fm.SceneUpdate(entities=entities).encode()
+        return ViewMessage(MODEL_TOPIC, _SCENE_UPDATE.name, data, 0)
+
+
+def _geom_primitives(model: mujoco.MjModel, g: int, prims: dict[str, list]) -> None:
+    kind, size = model.geom_type[g], model.geom_size[g]
+    pos, quat = model.geom_pos[g], model.geom_quat[g]
+    color = _color(*(float(c) for c in model.geom_rgba[g]))
+    T = mujoco.mjtGeom
+    if kind == T.mjGEOM_BOX:
+        prims["cubes"].append(
+            fm.CubePrimitive(pose=_pose(pos, quat), size=_v3(2 * size), color=color)
+        )
+    elif kind == T.mjGEOM_SPHERE:
+        d = 2 * size[0]
+        prims["spheres"].append(
+            fm.SpherePrimitive(pose=_pose(pos, quat), size=_v3((d, d, d)), color=color)
+        )
+    elif kind in (T.mjGEOM_CYLINDER, T.mjGEOM_CAPSULE):
+        d, h = 2 * size[0], 2 * size[1]
+        prims["cylinders"].append(
+            fm.CylinderPrimitive(
+                pose=_pose(pos, quat), size=_v3((d, d, h)), bottom_scale=1.0, top_scale=1.0,
+                color=color,
+            )
+        )  # fmt: skip
+        if kind == T.mjGEOM_CAPSULE:  # the two caps
+            rot = np.empty(9)
+            mujoco.mju_quat2Mat(rot, quat)
+            axis = rot.reshape(3, 3)[:, 2] * size[1]
+            for sign in (1.0, -1.0):
+                prims["spheres"].append(
+                    fm.SpherePrimitive(
+                        pose=_pose(pos + sign * axis, quat), size=_v3((d, d, d)), color=color
+                    )
+                )
