@@ -173,3 +173,37 @@ def test_a_recorded_run_has_scene_model_plots_attachment_and_metadata(short_run,
     assert json.loads(meta["run"]["seeds"]) == run["seeds"]
     assert "[recorder]" in meta["config"]["recorder"]
     assert "sim time" in meta["time_base"]["log_time"]
+
+
+def test_the_shipped_layout_is_current_and_plots_recorded_fields() -> None:
+    from deploy.foxglove_layout import LAYOUT_FILE, layout_json
+
+    assert LAYOUT_FILE.read_text() == layout_json(), "run python -m deploy.foxglove_layout"
+    view = FoxgloveView(Keys(), load_robot(), ServiceConfig().omega_robot)
+    fields = {
+        view.plot_topic(topic): set(json.loads(view.schemas[f"telelocomotion.flat.{kind}"].data)[
+            "properties"])
+        for topic, kind in (("tele/tello/robot/state", "RobotState"),
+                            ("tele/tello/human/state", "HumanState"),
+                            ("tele/tello/reference", "Reference"),
+                            ("tele/tello/human/haptic", "HapticCommand"),
+                            ("tele/tello/human/haptic_sent", "HapticCommand"))
+    }  # fmt: skip
+    text = LAYOUT_FILE.read_text()
+    paths = [p["value"] for p in _values(json.loads(text))]
+    assert len(paths) >= 10
+    for path in paths:
+        topic, name = path.rsplit(".", 1)
+        assert name in fields[topic], path
+    assert '"panelType": "ThreeDee"' in text and '"/scene"' in text
+
+
+def _values(node):
+    if isinstance(node, dict):
+        if "value" in node and "timestampMethod" in node:
+            yield node
+        for v in node.values():
+            yield from _values(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _values(v)
