@@ -9,7 +9,6 @@ import argparse
 import itertools
 import json
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from common.config import ServiceConfig
-from common.recording import load_by_kind
+from telelocomotion.runs import SESSION, Run, load_run
 
 DT = 0.001
 
@@ -41,17 +40,15 @@ class Series:
         return int(self.tick.size)
 
 
-def _series(msgs: list[dict[str, Any]], names: tuple[str, ...]) -> Series | None:
-    msgs = [m for m in msgs if m.get("tick", -1) >= 0]
-    if not msgs:
+def _series(table: np.ndarray | None, names: tuple[str, ...]) -> Series | None:
+    """The ticked rows (tick >= 0) of a load_run table, in tick order, as float arrays."""
+    if table is None:
         return None
-    msgs.sort(key=lambda m: m["tick"])
-    tick = np.array([m["tick"] for m in msgs], dtype=float)
-    fields = {}
-    for name in names:
-        if name in msgs[0]:
-            fields[name] = np.array([m[name] for m in msgs], dtype=float)
-    return Series(tick, fields)
+    table = table[table["tick"] >= 0]
+    if not table.size:
+        return None
+    fields = {name: table[name].astype(float) for name in names if name in table.dtype.names}
+    return Series(table["tick"].astype(float), fields)
 
 
 def _events(run: Path, recorded: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -64,13 +61,12 @@ def _events(run: Path, recorded: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def compute_metrics(
-    by_kind: Mapping[str, list[dict[str, Any]]],
-    events: list[dict[str, Any]],
-    cfg: ServiceConfig,
+    run: Run, events: list[dict[str, Any]], cfg: ServiceConfig
 ) -> tuple[dict[str, Any], dict[str, Series | None]]:
-    robot = _series(by_kind.get("RobotState", []), ("com_pos", "com_vel", "qpos", "fallen"))
+    tables = run.tables
+    robot = _series(tables.get("robot/state"), ("com_pos", "com_vel", "qpos", "fallen"))
     ref = _series(
-        by_kind.get("Reference", []),
+        tables.get("reference"),
         (
             "com_pos",
             "com_vel",
@@ -87,15 +83,15 @@ def compute_metrics(
             "step_index",
         ),
     )
-    human = _series(by_kind.get("HumanState", []), ("com_pos", "com_vel", "cop", "foot_pos"))
-    haptic_all = by_kind.get("HapticCommand", [])
+    human = _series(tables.get("human/state"), ("com_pos", "com_vel", "cop", "foot_pos"))
     # What the gateway sent (after its safety filter) when recorded; else the command.
-    sent = [h for h in haptic_all if h.get("_topic", "").endswith("/human/haptic_sent")]
-    commanded = [h for h in haptic_all if not h.get("_topic", "").endswith("/haptic_sent")]
-    haptic = _series(sent or commanded, ("force",))
+    sent = tables.get("human/haptic_sent")
+    commanded = tables.get("human/haptic")
+    sent = sent if sent is not None and sent.size else None
+    haptic = _series(commanded if sent is None else sent, ("force",))
     haptic_cmd = _series(commanded, ("force",))
     status = _series(
-        by_kind.get("ControllerStatus", []), ("qp_status", "qp_solve_time", "tick_compute_time")
+        tables.get("controller/status"), ("qp_status", "qp_solve_time", "tick_compute_time")
     )
     m: dict[str, Any] = {}
     h_r, w_r = cfg.robot_model.lip_height, cfg.omega_robot
@@ -129,8 +125,8 @@ def compute_metrics(
     faults = [e for e in events if e["kind"] == "fault"]
     m["faults"] = len(faults)
     m["fault_reasons"] = sorted({str(e["payload"].get("reason", "")) for e in faults})
-    m["packets_rejected"] = _rejected(by_kind.get("Health", []))
-    m["sim_ticks_missed_share"] = _ticks_missed(by_kind.get("Health", []), m["sim_time_s"])
+    m["packets_rejected"] = _rejected(tables.get("health/hmi_gateway"))
+    m["sim_ticks_missed_share"] = _ticks_missed(tables.get("health/sim"), m["sim_time_s"])
     if status is not None and len(status):
         solved = status["qp_status"] == 0
         m["qp_solved_share"] = float(solved.mean())
@@ -139,7 +135,7 @@ def compute_metrics(
     if haptic_cmd is not None and len(haptic_cmd):
         mag = np.linalg.norm(haptic_cmd["force"], axis=1)
         m["haptic_command_N"] = {"peak": float(mag.max()), "rms": float(np.sqrt(np.mean(mag**2)))}
-    m["haptic_source"] = "sent" if sent else "commanded"
+    m["haptic_source"] = "commanded" if sent is None else "sent"
     series = {"robot": robot, "ref": ref, "human": human, "haptic": haptic}
     return m, series
 
@@ -248,25 +244,21 @@ def _touchdown_sync(events: list[dict[str, Any]]) -> dict[str, float]:
     return {**_pcts(np.array(diffs)), "n": len(diffs)}
 
 
-def _ticks_missed(health: list[dict[str, Any]], sim_time_s: float) -> float | None:
+def _ticks_missed(health: np.ndarray | None, sim_time_s: float) -> float | None:
     """Realtime: the share of the sim's 1 ms periods its pacer missed (overruns: periods
     it woke too late for; it steps them on return, ``sim.max_catch_up_ticks``, so sim time
     keeps the wall clock, but the controller's command was held over them); None in
     lockstep."""
-    sim = [h for h in health if h.get("service") == "sim"]
-    if not sim or sim_time_s <= 0.0:
+    if health is None or not health.size or sim_time_s <= 0.0:
         return None
-    missed = float(sim[-1].get("counters", {}).get("overruns", 0))
+    missed = float(health[-1]["counters"].get("overruns", 0))  # the sim's last Health
     stepped = sim_time_s / DT  # caught-up periods included
     return min(1.0, missed / stepped)
 
 
-def _rejected(health: list[dict[str, Any]]) -> dict[str, int]:
-    last: dict[str, Any] = {}
-    for h in health:
-        if h.get("service") == "hmi_gateway":
-            last = h
-    counters = last.get("counters", {}) if last else {}
+def _rejected(health: np.ndarray | None) -> dict[str, int]:
+    """From the gateway's last Health."""
+    counters = health[-1]["counters"] if health is not None and health.size else {}
     by_reason = {
         k.removeprefix("rejected_"): int(v)
         for k, v in counters.items()
@@ -451,20 +443,9 @@ def _swing_prediction(a: Any, ref: Series, human: Series) -> None:
 def write_report(run: Path, **meta: Any) -> dict[str, Any]:
     run = Path(run)
     cfg = ServiceConfig()
-    mcap = run / "session.mcap"
-    by_kind = load_by_kind(mcap) if mcap.exists() else {}
-    recorded_events = [
-        {
-            "tick": e["tick"],
-            "t": e["t"],
-            "kind": e["kind"],
-            "source": e["source"],
-            "payload": e["payload"],
-        }
-        for e in by_kind.get("Event", [])
-    ]
-    events = _events(run, recorded_events)
-    metrics, series = compute_metrics(by_kind, events, cfg)
+    recording = load_run(run) if (run / SESSION).exists() else Run(run, {}, {})
+    events = _events(run, recording.events)
+    metrics, series = compute_metrics(recording, events, cfg)
     scenario = meta.get("scenario")
     if scenario is None:
         starts = [e for e in events if e["kind"] == "scenario" and e["payload"].get("name")]
@@ -475,7 +456,7 @@ def write_report(run: Path, **meta: Any) -> dict[str, Any]:
         "mode": meta.get("mode", "lockstep"),
         "sim_time_s": metrics.pop("sim_time_s"),
         "wall_time_s": wall,
-        "rtf": _rtf(by_kind.get("RobotState", [])),
+        "rtf": _rtf(recording.tables.get("robot/state")),
         **metrics,
         "exit_codes": meta.get("exit_codes", {}),
         "cpu_s": meta.get("cpu_s", {}),
@@ -498,14 +479,11 @@ def _json_clean(value: Any) -> Any:
     return value
 
 
-def _rtf(states: list[dict[str, Any]]) -> float:
+def _rtf(states: np.ndarray | None) -> float:
     """Sim time over wall time while the robot ran (from the recorder's receive times)."""
-    if len(states) < 2:
+    if states is None or len(states) < 2:
         return float("nan")
-    ticks = [s["tick"] for s in states]
-    times = [s.get("_recv_ns") for s in states]
-    if None in times:
-        return float("nan")
+    ticks, times = states["tick"].tolist(), states["recv_ns"].tolist()
     return (ticks[-1] - ticks[0]) * DT / max((times[-1] - times[0]) * 1e-9, 1e-9)
 
 

@@ -207,3 +207,44 @@ def _values(node):
     elif isinstance(node, list):
         for v in node:
             yield from _values(v)
+
+
+def dcm_rms(run, axis: int) -> float:
+    """The report's normalised DCM error RMS, recomputed from the tables (docs/analysis.md)."""
+    cfg = ServiceConfig()
+    h, w = cfg.robot_model.lip_height, cfg.omega_robot
+    robot, ref = run["robot/state"], run["reference"]
+    robot, ref = robot[robot["tick"] >= 0], ref[ref["tick"] >= 0]
+    xi_r = (robot["com_pos"][:, axis] + robot["com_vel"][:, axis] / w) / h
+    xi_d = (ref["com_pos"][:, axis] + ref["com_vel"][:, axis] / w) / h
+    at = np.interp(robot["t"], ref["t"], xi_d)
+    keep = (robot["tick"] >= ref["tick"][0]) & (robot["tick"] <= ref["tick"][-1])
+    return float(np.sqrt(np.mean((xi_r[keep] - at[keep]) ** 2)))
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_load_run_reproduces_the_reports_metrics(short_run) -> None:
+    from telelocomotion import load_run
+
+    run = load_run(short_run)
+    assert run.metrics is not None and run.record["mode"] == "lockstep"
+    assert run.config["sim"]["robot"] == "tello"
+    robot = run["robot/state"]
+    assert robot["qpos"].shape[1:] == (17,) and np.all(np.diff(robot["tick"]) > 0)
+    walking = robot[robot["tick"] >= 0]
+    x = walking["com_pos"][:, 0]
+    assert x[-1] - x[0] == pytest.approx(run.metrics["distance_x_m"], abs=1e-9)
+    for axis, name in ((0, "sagittal"), (1, "frontal")):
+        assert dcm_rms(run, axis) == pytest.approx(run.metrics["dcm_error_rms"][name], abs=1e-9)
+    assert any(e["kind"] == "scenario" for e in run.events)
+    assert run.topics("Health") and "human/haptic_sent" in run.tables
+    with pytest.raises(KeyError, match="no topic 'nope'; recorded: controller/status"):
+        run["nope"]
+
+
+def test_load_run_names_a_folder_without_a_recording(tmp_path) -> None:
+    from telelocomotion import load_run
+
+    with pytest.raises(FileNotFoundError, match=r"no session\.mcap"):
+        load_run(tmp_path)
