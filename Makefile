@@ -51,11 +51,12 @@ fmt: $(STAMP)
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
 
-## video: render a video of the last run (needs Debian's libosmesa6, installed here if missing)
+## video: runs/latest/video.mp4, 640x360 H.264 with overlays (headless GL: EGL, else OSMesa;
+## Debian's libosmesa6 is installed here when neither is there)
 video: $(STAMP)
-	@$(PY) -c "import ctypes.util,sys; sys.exit(0 if ctypes.util.find_library('OSMesa') else 1)" || \
+	@$(PY) -c "import ctypes.util as u,sys; sys.exit(0 if u.find_library('EGL') or u.find_library('OSMesa') else 1)" || \
 		(apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null)
-	MUJOCO_GL=osmesa $(VENV)/bin/telelocomotion video runs/latest
+	$(VENV)/bin/telelocomotion video runs/latest
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache .hypothesis

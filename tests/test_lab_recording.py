@@ -248,3 +248,42 @@ def test_load_run_names_a_folder_without_a_recording(tmp_path) -> None:
 
     with pytest.raises(FileNotFoundError, match=r"no session\.mcap"):
         load_run(tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_the_video_of_a_run_is_an_h264_mp4_that_moves(short_run) -> None:
+    import ctypes.util
+
+    import imageio_ffmpeg
+
+    if not (ctypes.util.find_library("EGL") or ctypes.util.find_library("OSMesa")):
+        pytest.skip("needs EGL or libosmesa6 (make video installs it)")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    env.pop("MUJOCO_GL", None)  # render.py picks the headless backend itself
+    env.pop("DISPLAY", None)
+    cmd = [sys.executable, "-m", "deploy.cli", "video", str(short_run), "--max-seconds", "1",
+           "--fps", "20"]  # fmt: skip
+    p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=280)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "21 frames, 640x360" in p.stdout and "frames/s" in p.stdout
+    reader = imageio_ffmpeg.read_frames(str(short_run / "video.mp4"))
+    meta = next(reader)
+    assert meta["codec"] == "h264" and meta["size"] == (640, 360) and meta["fps"] == 20.0
+    assert meta["duration"] == pytest.approx(1.05, abs=0.06)
+    frames = [np.frombuffer(b, np.uint8).reshape(360, 640, 3) for b in reader]
+    assert len(frames) == 21
+    text = (slice(0, 20), slice(0, 120))  # the overlay's first line: the sim time
+    assert np.abs(frames[0][text].astype(int) - frames[-1][text]).mean() > 1.0
+    robot = (slice(60, 300), slice(220, 420))  # the robot stepping, mid frame
+    assert np.abs(frames[0][robot].astype(int) - frames[10][robot]).mean() > 0.5
+
+
+def test_video_rejects_bad_sizes_in_one_line(tmp_path) -> None:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "deploy.cli", "video", str(tmp_path), "--width", "641"]
+    p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2
+    assert p.stderr.strip() == (
+        "telelocomotion video: --fps must be > 0, --width and --height even and at least 16"
+    )

@@ -3,7 +3,6 @@ mujoco is first imported, so it cannot be switched inside this test process."""
 
 from __future__ import annotations
 
-import ctypes.util
 import os
 import subprocess
 import sys
@@ -14,16 +13,25 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-pytestmark = pytest.mark.skipif(
-    ctypes.util.find_library("OSMesa") is None, reason="needs libosmesa6 (apt-get install)"
-)
+
+def _backend() -> str | None:
+    import ctypes.util
+
+    # services.sim.render.headless_gl, without importing mujoco into this process
+    return "egl" if ctypes.util.find_library("EGL") else (
+        "osmesa" if ctypes.util.find_library("OSMesa") else None
+    )  # fmt: skip
+
+
+GL = _backend()
+pytestmark = pytest.mark.skipif(GL is None, reason="needs EGL or libosmesa6 (make video)")
 
 
 def test_render_cli_writes_a_png_of_the_robot(tmp_path: Path) -> None:
     from PIL import Image
 
     out = tmp_path / "stand.png"
-    env = dict(os.environ, MUJOCO_GL="osmesa", PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    env = dict(os.environ, MUJOCO_GL=GL, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     proc = subprocess.run(
         [
             sys.executable,
@@ -58,17 +66,17 @@ def test_render_frames_follow_the_qpos(tmp_path: Path) -> None:
         "f = render_frames([q, q2], 80, 60, track=False)\n"
         "print(len(f), f[0].shape, float(np.abs(f[0].astype(int) - f[1]).mean()))\n"
         "seq = [q + (i // 100) * 0.05 * (np.arange(17) == 0) for i in range(400)]\n"
-        f"render_video(seq, {str(tmp_path / 'v.gif')!r}, fps=10, width=80, height=60, "
+        f"render_video(seq, {str(tmp_path / 'v.mp4')!r}, fps=10, width=80, height=60, "
         "track=False)\n"
     )
-    env = dict(os.environ, MUJOCO_GL="osmesa", PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    env = dict(os.environ, MUJOCO_GL=GL, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     proc = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("2 (60, 80, 3)")
     assert float(proc.stdout.rsplit(" ", 1)[1]) > 0.5  # the legs moved in the picture
-    from PIL import Image
+    import imageio_ffmpeg
 
-    gif = Image.open(tmp_path / "v.gif")
-    assert gif.n_frames == 4  # 0.4 s at 10 fps, the robot moving 5 cm a frame
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "v.mp4"))
+    assert frames == 4  # 0.4 s at 10 fps, the robot moving 5 cm a frame
