@@ -41,7 +41,17 @@ CLOCK_SOURCES = ("sim", "pilot")
 DEFAULT_PLACEMENT = "sides"  # docs/architecture.md, "Placements"
 DEFAULT_SCENARIO = "velocity-tracking"
 STOP_WAVES = (
-    ("pilot", "hmi_gateway", "reference", "controller", "sim", "hmi_side", "robot_side", "stack"),
+    (
+        "pilot",
+        "hmi_gateway",
+        "reference",
+        "controller",
+        "sim",
+        "hmi_side",
+        "robot_side",
+        "stack",
+        "viewer",
+    ),
     ("recorder",),
     ("router",),
 )
@@ -413,6 +423,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--out", help="run folder (default: a new runs/<scenario>-<time>/, runs/latest links it)"
     )
     p.add_argument("--video", action="store_true", help="render a video after the run")
+    p.add_argument(
+        "--view", nargs="?", const=8765, type=int, default=None, metavar="PORT",
+        help="serve the run live to Foxglove on ws://127.0.0.1:PORT (default 8765; "
+        "deploy/live_view.py, its own process)",
+    )  # fmt: skip
     p.add_argument("--timeout", type=float, default=0.0, help="wall-clock limit [s] (0: auto)")
     p.add_argument("--start-timeout", type=float, default=90.0, help="wait for liveliness [s]")
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -435,6 +450,13 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "adds to them)",
     )
     add_settings_arguments(p)
+
+
+def live_view_spec(router: str, robot: str, port: int) -> ServiceSpec:
+    """The live view's process: not a Node (no liveliness), stopped with the first wave."""
+    argv = (sys.executable, "-m", "deploy.live_view", "--connect", router, "--robot", robot,
+            "--port", str(port))  # fmt: skip
+    return ServiceSpec(name="viewer", argv=argv)
 
 
 @dataclass
@@ -475,8 +497,11 @@ def run_stack(
     header: str | None = None,
     engage_at_s: float | None = 0.0,
     placement: str = DEFAULT_PLACEMENT,
+    view_port: int | None = None,
 ) -> RunResult:
     """Run one scenario with the whole distributed stack; returns what happened.
+
+    ``view_port``: also run the live view (deploy/live_view.py) serving Foxglove there.
 
     ``sets`` (``SERVICE.KEY=VALUE``) and ``config_file`` are per-service settings
     (deploy/settings.py); a bad one raises SettingsError before anything starts.
@@ -540,6 +565,8 @@ def run_stack(
         state_in = node.latest_input(node.keys.rec(node.keys.robot_state), RobotState)
         health_in = node.fifo_input(node.keys.health("*"), Health, capacity=4096)
         services = [s for s in specs if s.name != "router"]
+        if view_port is not None:
+            services.append(live_view_spec(router, plan.robot, view_port))
         for spec in services:
             stack.start(spec)
         wait_for_liveliness(stack, watch, plan.services, start_timeout, stop)
@@ -687,6 +714,7 @@ def run_main(args: argparse.Namespace) -> int:
             header=f"telelocomotion run: scenario {args.scenario}, {args.mode}, writing {out}/",
             engage_at_s=None if args.no_engage else args.engage_at,
             placement=args.placement,
+            view_port=args.view,
         )
     except SettingsError as exc:
         print(f"telelocomotion run: {exc}", file=sys.stderr)
