@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from websockets.sync.client import connect
@@ -108,3 +109,46 @@ def test_the_live_view_needs_a_router() -> None:
                        capture_output=True, text=True, timeout=60)  # fmt: skip
     assert p.returncode == 2 and "--connect ENDPOINT is required" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_a_run_with_a_stalled_viewer_records_every_tick(tmp_path) -> None:
+    """`run --view` with a client that subscribes, takes one /tf and then stops reading:
+    the ring and the server's backlog drop for it, the run and its recording are whole."""
+    from telelocomotion import load_run
+    from tests.scenarios import short_step_in_place
+
+    port = free_port()
+    scenario = short_step_in_place(tmp_path, 2.0)
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "deploy.cli", "run", "--quiet", "--scenario", str(scenario),
+         "--out", str(out), "--view", str(port)],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120.0
+        with _connect(f"ws://127.0.0.1:{port}", deadline) as ws:
+            tf = None
+            while tf is None:
+                assert time.monotonic() < deadline and proc.poll() is None
+                frame = ws.recv(timeout=10.0)
+                if isinstance(frame, str):
+                    op = json.loads(frame)
+                    for c in op.get("channels", []) if op.get("op") == "advertise" else ():
+                        if c["topic"] == "/tf":
+                            sub = {"id": 7, "channelId": c["id"]}
+                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
+                elif frame[0] == 0x01:
+                    tf = frame
+            out_text, _ = proc.communicate(timeout=240)  # the client reads nothing more
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    assert proc.returncode == 0, out_text
+    ticks = load_run(out)["robot/state"]["tick"]
+    ticks = ticks[ticks >= 0]
+    assert ticks.size > 150 and np.all(np.diff(ticks) == 10)  # record.every = 10, no gap
