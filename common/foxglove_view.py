@@ -20,7 +20,6 @@ every timestamp is sim time, like the recording's log_time.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,18 +30,18 @@ import mujoco
 import numpy as np
 import orjson
 
+from common.flat_fields import FLAT_SCHEMA_PREFIX, flat_layout, flat_schema
 from common.keys import Keys
 from common.kinematics import WORLD_FRAME, Kinematics
 from common.messages import (
     BY_KIND,
-    CONTACT_POINTS,
-    SIDES,
     ControllerStatus,
     Message,
     Reference,
     RobotState,
 )
-from common.robot import MOTORS, RobotModel
+from common.recording import sim_time_ns
+from common.robot import RobotModel
 
 TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
@@ -58,7 +57,6 @@ FLAT_KINDS = (
 )
 CONTACT_MIN_N = 1.0  # a contact point pushing at least this hard is in the support polygon
 FORCE_M_PER_N = 0.002  # arrow length per newton (the robot's weight: 0.31 m)
-FLAT_SCHEMA_PREFIX = "telelocomotion.flat."
 
 _FRAME_TRANSFORMS = fm.FrameTransforms.get_schema()
 _SCENE_UPDATE = fm.SceneUpdate.get_schema()
@@ -87,113 +85,10 @@ class ViewMessage:
 
 
 # ----------------------------------------------------------------------------------------
-# Flat named fields
-# ----------------------------------------------------------------------------------------
-_AXES = {2: ("x", "y"), 3: ("x", "y", "z"), 4: ("qw", "qx", "qy", "qz")}
-_WRENCH = ("fx", "fy", "fz", "mx", "my", "mz")
-
-
-def _qpos_names(model: mujoco.MjModel) -> list[str]:
-    names = [""] * model.nq
-    for j in range(model.njnt):
-        adr, name = model.jnt_qposadr[j], model.joint(j).name
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-            for k, a in enumerate(("x", "y", "z", "qw", "qx", "qy", "qz")):
-                names[adr + k] = f"base_{a}"
-        else:
-            names[adr] = name
-    return names
-
-
-def _qvel_names(model: mujoco.MjModel) -> list[str]:
-    names = [""] * model.nv
-    for j in range(model.njnt):
-        adr, name = model.jnt_dofadr[j], model.joint(j).name
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-            for k, a in enumerate(("vx", "vy", "vz", "wx", "wy", "wz")):
-                names[adr + k] = f"base_{a}"
-        else:
-            names[adr] = f"{name}_vel"
-    return names
-
-
-def _axes(field_name: str, n: int) -> tuple[str, ...]:
-    base = _AXES.get(n)
-    if base is None:
-        return tuple(str(i) for i in range(n))
-    return tuple("v" + a for a in base) if field_name.endswith("vel") else base
-
-
-def _element_names(f: dataclasses.Field, model: mujoco.MjModel) -> list[str]:
-    """The flat name of each element of array field ``f`` (C order)."""
-    name, shape = f.name, f.metadata["shape"]
-    stem = name.removesuffix("_pos").removesuffix("_vel").removesuffix("_quat")
-    if name == "qpos":
-        return _qpos_names(model)
-    if name == "qvel":
-        return _qvel_names(model)
-    if name in ("motor_torque", "torque"):
-        return [f"tau_{m}" for m in MOTORS]
-    if name == "torso_rpy":
-        return ["torso_roll", "torso_pitch", "torso_yaw"]
-    if name.startswith("wrench"):
-        return [f"{name}_{a}" for a in _WRENCH]
-    if name.startswith("hwr_"):
-        return [f"{name}_x", f"{name}_xdot"]
-    if len(shape) == 1 and shape[0] in (2, 4) and f.metadata["dtype"].kind == "b":
-        rows = SIDES if shape[0] == 2 else CONTACT_POINTS
-        return [f"{r}_{name}" for r in rows]
-    if len(shape) == 2:
-        rows = SIDES if shape[0] == 2 else CONTACT_POINTS
-        if name == "contact_force":
-            return [f"{r}_f{a}" for r in rows for a in ("x", "y", "z")]
-        return [f"{r}_{stem}_{a}" for r in rows for a in _axes(name, shape[1])]
-    return [f"{stem}_{a}" for a in _axes(name, shape[0])]
-
-
-@dataclass(frozen=True)
-class _FlatLayout:
-    scalars: tuple[str, ...]
-    arrays: tuple[tuple[str, tuple[str, ...]], ...]
-    extra: tuple[str, ...]  # derived numbers (dcm_x, ...)
-
-    def names(self) -> list[str]:
-        return [*self.scalars, *(n for _, names in self.arrays for n in names), *self.extra]
-
-
-def _flat_layout(cls: type[Message], model: mujoco.MjModel) -> _FlatLayout:
-    scalars, arrays = [], []
-    for f in dataclasses.fields(cls):
-        if "shape" in f.metadata:
-            arrays.append((f.name, tuple(_element_names(f, model))))
-        elif str(f.type).split("[")[0] != "dict":  # payloads and counters: not plottable
-            scalars.append(f.name)
-    extra = ("dcm_x", "dcm_y") if cls in (RobotState, Reference) else ()
-    return _FlatLayout(tuple(scalars), tuple(arrays), extra)
-
-
-_JSON_TYPE = {"int": "integer", "float": "number", "bool": "boolean", "str": "string"}
-
-
-def _flat_schema(cls: type[Message], layout: _FlatLayout) -> dict[str, Any]:
-    props: dict[str, Any] = {}
-    types = {f.name: str(f.type) for f in dataclasses.fields(cls)}
-    for name in layout.scalars:
-        props[name] = {"type": _JSON_TYPE[types[name]]}
-    dtypes = {f.name: f.metadata["dtype"] for f in dataclasses.fields(cls) if "shape" in f.metadata}
-    for field_name, names in layout.arrays:
-        kind = "boolean" if dtypes[field_name].kind == "b" else "number"
-        props.update((n, {"type": kind}) for n in names)
-    for n in layout.extra:
-        props[n] = {"type": "number"}
-    return {"title": FLAT_SCHEMA_PREFIX + cls.KIND, "type": "object", "properties": props}
-
-
-# ----------------------------------------------------------------------------------------
 # The view
 # ----------------------------------------------------------------------------------------
 def _ts(t: float) -> fm.Timestamp:
-    ns = max(0, int(t * 1e9))
+    ns = sim_time_ns(t)
     return fm.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 
@@ -252,18 +147,18 @@ class FoxgloveView:
     ) -> None:
         self.keys = keys
         # /tf and /scene at most this often in sim time (0: every RobotState): a 3D view
-        # needs no more, and they are 90 % of the recorder's cost at full rate
+        # needs no more, and they are most of the recorder's cost at full rate
         self._scene_period_ns = int(1e9 / scene_hz) if scene_hz > 0 else 0
         self._last_scene_ns = -(2**62)
         self.robot = robot
         self.omega = omega
         self.kin = Kinematics(robot)
         model = robot.model
-        self._flat = {k: _flat_layout(BY_KIND[k], model) for k in FLAT_KINDS}
+        self._flat = {k: flat_layout(BY_KIND[k], model) for k in FLAT_KINDS}
         self.schemas: dict[str, SchemaDef] = dict(FOXGLOVE_SCHEMAS)
         for kind, layout in self._flat.items():
             name = FLAT_SCHEMA_PREFIX + kind
-            data = orjson.dumps(_flat_schema(BY_KIND[kind], layout))
+            data = orjson.dumps(flat_schema(BY_KIND[kind], layout))
             self.schemas[name] = SchemaDef(name, "jsonschema", data, "json")
         self._reference: Reference | None = None
         self._status: ControllerStatus | None = None
@@ -282,22 +177,14 @@ class FoxgloveView:
         return PLOT_PREFIX + topic.removeprefix(self.keys.ns + "/")
 
     def flat(self, msg: Message) -> dict[str, Any]:
-        layout = self._flat[msg.KIND]
-        d = msg.__dict__
-        out: dict[str, Any] = {name: d[name] for name in layout.scalars}
-        for field_name, names in layout.arrays:
-            out.update(zip(names, np.ravel(d[field_name]).tolist(), strict=True))
-        if layout.extra:
-            dcm = msg.com_pos[:2] + msg.com_vel[:2] / self.omega
-            out["dcm_x"], out["dcm_y"] = float(dcm[0]), float(dcm[1])
-        return out
+        return self._flat[msg.KIND].flatten(msg, self.omega)
 
     # -- per message --------------------------------------------------------------------
     def update(self, topic: str, msg: Message) -> list[ViewMessage]:
         """The Foxglove messages that ``msg`` (recorded on ``topic``) adds."""
         if msg.KIND not in self._flat:
             return []
-        log = max(0, int(msg.t * 1e9))
+        log = sim_time_ns(msg.t)
         out = [
             ViewMessage(
                 self.plot_topic(topic),
@@ -320,7 +207,7 @@ class FoxgloveView:
 
     def _robot_state(self, topic: str, msg: Message) -> list[ViewMessage]:
         assert isinstance(msg, RobotState)
-        log = max(0, int(msg.t * 1e9))
+        log = sim_time_ns(msg.t)
         if msg.tick < 0 or log - self._last_scene_ns < self._scene_period_ns:
             return []
         self._last_scene_ns = log

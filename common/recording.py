@@ -20,6 +20,13 @@ from common.messages import BY_KIND, Message
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"
 
+
+def sim_time_ns(t: float) -> int:
+    """MCAP times are unsigned: a message stamped before its clock began (t < 0, e.g. the
+    reference before the robot's time is known) is recorded at 0, its own t kept in data."""
+    return int(t * 1e9) if t > 0.0 else 0
+
+
 _SCALAR_SCHEMA = {
     "int": {"type": "integer"},
     "float": {"type": "number"},

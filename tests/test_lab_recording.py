@@ -80,6 +80,13 @@ def test_flat_fields_are_named_and_complete() -> None:
     assert flat["dcm_x"] == pytest.approx(0.1 + 0.3 / ServiceConfig().omega_robot)
     arrays = 17 + 16 + 10 + 12 + 3 + 3 + 6 + 8
     assert len(flat) == 4 + arrays + 2  # seq, tick, t, fallen; every element; dcm
+    from common.flat_fields import flat_layout
+    from common.foxglove_view import FLAT_KINDS
+    from common.messages import BY_KIND
+
+    for kind in FLAT_KINDS:  # no two elements share a name (a dict would merge them)
+        names = flat_layout(BY_KIND[kind], load_robot().model).names()
+        assert len(names) == len(set(names)), kind
 
 
 def test_session_writer_frames_scene_attachments_and_decimation(tmp_path) -> None:

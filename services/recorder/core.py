@@ -8,6 +8,7 @@ import orjson
 
 from common.keys import Keys
 from common.messages import DecodeError, Message, decode_any, to_jsonable
+from common.recording import sim_time_ns
 
 
 def subscriptions(keys: Keys) -> tuple[str, ...]:
@@ -24,12 +25,6 @@ class Converted:
     msg: Message
 
 
-def sim_time_ns(t: float) -> int:
-    """MCAP times are unsigned: a message stamped before its clock began (t < 0, e.g. the
-    reference before the robot's time is known) is recorded at 0, its own t kept in data."""
-    return int(t * 1e9) if t > 0.0 else 0
-
-
 def convert(keys: Keys, key: str, payload: bytes) -> Converted:
     """A wire message as recorded JSON, on its original topic. Raises DecodeError."""
     msg: Message = decode_any(payload)
@@ -37,7 +32,7 @@ def convert(keys: Keys, key: str, payload: bytes) -> Converted:
     return Converted(keys.unrec(key), msg.KIND, data, sim_time_ns(msg.t), msg)
 
 
-__all__ = ["Converted", "DecodeError", "convert", "sim_time_ns", "subscriptions"]
+__all__ = ["Converted", "DecodeError", "convert", "subscriptions"]
 
 
 TIME_BASE = {
