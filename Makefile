@@ -56,7 +56,8 @@ fmt: $(STAMP)
 video: $(STAMP)
 	@$(PY) -c "import ctypes.util as u,sys; sys.exit(0 if u.find_library('EGL') or u.find_library('OSMesa') else 1)" || \
 		(apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null)
-	$(VENV)/bin/telelocomotion video runs/latest
+	MUJOCO_GL=$${MUJOCO_GL:-$$($(PY) -c "import ctypes.util as u; print('egl' if u.find_library('EGL') else 'osmesa')")} \
+		$(VENV)/bin/telelocomotion video runs/latest
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache .hypothesis
