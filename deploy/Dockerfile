@@ -8,5 +8,6 @@ COPY common ./common
 COPY services ./services
 COPY deploy ./deploy
 COPY bench ./bench
+COPY telelocomotion ./telelocomotion
 RUN pip install --no-cache-dir .
 CMD ["python", "-m", "deploy.router"]
