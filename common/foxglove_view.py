@@ -134,8 +134,15 @@ def _hull(points: np.ndarray) -> np.ndarray:
     return points[np.argsort(np.arctan2(points[:, 1] - c[1], points[:, 0] - c[0]))]
 
 
+# built once: each foxglove object costs about a microsecond to make
 GREEN, GREY = _color(0.2, 0.8, 0.3, 0.9), _color(0.5, 0.5, 0.5, 0.6)
 RED, BLUE, ORANGE = _color(0.9, 0.2, 0.2), _color(0.2, 0.4, 1.0), _color(1.0, 0.6, 0.1, 0.8)
+YELLOW, PINK = _color(1.0, 0.85, 0.1, 0.9), _color(0.9, 0.5, 0.9, 0.8)
+BLACK, RED_ORANGE = _color(0.1, 0.1, 0.1, 0.9), _color(1.0, 0.3, 0.1, 0.9)
+COM_SIZE, DCM_SIZE = _v3((0.05,) * 3), _v3((0.04,) * 3)
+REF_COM_SIZE, COP_SIZE = _v3((0.03,) * 3), _v3((0.025,) * 3)
+FOOTHOLD_SIZE = _v3((0.06, 0.06, 0.004))
+ORIGIN = _pose((0.0, 0.0, 0.0))
 
 
 class FoxgloveView:
@@ -165,7 +172,7 @@ class FoxgloveView:
         # the foot's visual box (tello.xml), drawn green in contact
         is_box = model.geom_type == mujoco.mjtGeom.mjGEOM_BOX
         foot_box = np.flatnonzero(is_box & (model.geom_bodyid == robot.foot_body_ids[0]))
-        self._foot_size = 2 * model.geom_size[foot_box[0]]
+        self._foot_size = _v3(2 * model.geom_size[foot_box[0]])
         self._by_kind: dict[str, Callable[[str, Message], list[ViewMessage]]] = {
             "RobotState": self._robot_state,
             "Reference": self._remember,
@@ -250,7 +257,7 @@ class FoxgloveView:
         feet = [
             fm.CubePrimitive(
                 pose=_pose(msg.foot_pos[s], msg.foot_quat[s]),
-                size=_v3(self._foot_size),
+                size=self._foot_size,
                 color=GREEN if on[2 * s : 2 * s + 2].any() else GREY,
             )
             for s in range(2)
@@ -259,9 +266,9 @@ class FoxgloveView:
         entities = [
             entity("feet", cubes=feet),
             entity("com", spheres=[fm.SpherePrimitive(pose=_pose(msg.com_pos),
-                                                      size=_v3((0.05,) * 3), color=RED)]),
+                                                      size=COM_SIZE, color=RED)]),
             entity("dcm", spheres=[fm.SpherePrimitive(pose=_pose((dcm[0], dcm[1], 0.0)),
-                                                      size=_v3((0.04,) * 3), color=BLUE)]),
+                                                      size=DCM_SIZE, color=BLUE)]),
         ]  # fmt: skip
         arrows = []
         for p, f in zip(contacts[on].tolist(), msg.contact_force[on].tolist(), strict=True):
@@ -285,7 +292,7 @@ class FoxgloveView:
                 lines=[
                     fm.LinePrimitive(
                         type=fm.LinePrimitiveLineType.LineLoop,
-                        pose=_pose((0.0, 0.0, 0.0)),
+                        pose=ORIGIN,
                         thickness=0.006,
                         points=[fm.Point3(x=float(p[0]), y=float(p[1]), z=0.001) for p in outline],
                         color=GREEN,
@@ -311,8 +318,8 @@ class FoxgloveView:
                     cylinders=[
                         fm.CylinderPrimitive(
                             pose=_pose((fh[0], fh[1], 0.002)),
-                            size=_v3((0.06, 0.06, 0.004)),
-                            color=_color(1.0, 0.85, 0.1, 0.9),
+                            size=FOOTHOLD_SIZE,
+                            color=YELLOW,
                         )
                     ],
                 )
@@ -323,8 +330,8 @@ class FoxgloveView:
                     spheres=[
                         fm.SpherePrimitive(
                             pose=_pose(ref.com_pos),
-                            size=_v3((0.03,) * 3),
-                            color=_color(0.9, 0.5, 0.9, 0.8),
+                            size=REF_COM_SIZE,
+                            color=PINK,
                         )
                     ],
                 )
@@ -335,8 +342,8 @@ class FoxgloveView:
                 "spheres": [
                     fm.SpherePrimitive(
                         pose=_pose((cop[0], cop[1], 0.0)),
-                        size=_v3((0.025,) * 3),
-                        color=_color(0.1, 0.1, 0.1, 0.9),
+                        size=COP_SIZE,
+                        color=BLACK,
                     )
                 ]
             }
@@ -349,8 +356,8 @@ class FoxgloveView:
                         cylinders=[
                             fm.CylinderPrimitive(
                                 pose=_pose((fh[0], fh[1], 0.003)),
-                                size=_v3((0.06, 0.06, 0.004)),
-                                color=_color(1.0, 0.3, 0.1, 0.9),
+                                size=FOOTHOLD_SIZE,
+                                color=RED_ORANGE,
                             )
                         ],
                     )
