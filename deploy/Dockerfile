@@ -8,6 +8,7 @@ COPY common ./common
 COPY services ./services
 COPY deploy ./deploy
 COPY bench ./bench
+COPY telelocomotion ./telelocomotion
 RUN pip install --no-cache-dir .
 # Not root: a service needs no privilege but SCHED_FIFO, which compose grants as a
 # capability (cap_add SYS_NICE, ulimits rtprio). uid 1000 by default, so that the

@@ -44,7 +44,17 @@ CLOCK_SOURCES = ("sim", "pilot")
 DEFAULT_PLACEMENT = "sides"  # docs/architecture.md, "Placements"
 DEFAULT_SCENARIO = "velocity-tracking"
 STOP_WAVES = (
-    ("pilot", "hmi_gateway", "reference", "controller", "sim", "hmi_side", "robot_side", "stack"),
+    (
+        "pilot",
+        "hmi_gateway",
+        "reference",
+        "controller",
+        "sim",
+        "hmi_side",
+        "robot_side",
+        "stack",
+        "viewer",
+    ),
     ("recorder",),
     ("router",),
 )
@@ -425,6 +435,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--out", help="run folder (default: a new runs/<scenario>-<time>/, runs/latest links it)"
     )
     p.add_argument("--video", action="store_true", help="render a video after the run")
+    p.add_argument(
+        "--view", nargs="?", const=8765, type=int, default=None, metavar="PORT",
+        help="serve the run live to Foxglove on ws://127.0.0.1:PORT (default 8765; "
+        "deploy/live_view.py, its own process)",
+    )  # fmt: skip
     p.add_argument("--timeout", type=float, default=0.0, help="wall-clock limit [s] (0: auto)")
     p.add_argument("--start-timeout", type=float, default=90.0, help="wait for liveliness [s]")
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -460,6 +475,13 @@ def add_secure_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--certs", metavar="DIR", help="with --secure: the certificates (`telelocomotion certs`)"
     )
+
+
+def live_view_spec(router: str, robot: str, port: int) -> ServiceSpec:
+    """The live view's process: not a Node (no liveliness), stopped with the first wave."""
+    argv = (sys.executable, "-m", "deploy.live_view", "--connect", router, "--robot", robot,
+            "--port", str(port))  # fmt: skip
+    return ServiceSpec(name="viewer", argv=argv)
 
 
 @dataclass
@@ -502,11 +524,13 @@ def run_stack(
     engage_at_s: float | None = 0.0,
     placement: str = DEFAULT_PLACEMENT,
     certs: Path | None = None,
+    view_port: int | None = None,
 ) -> RunResult:
     """Run one scenario with the whole distributed stack; returns what happened.
 
     ``certs`` (a folder made by `telelocomotion certs`): the secure profile, TLS with
     mutual authentication and the access-control list (docs/security.md).
+    ``view_port``: also run the live view (deploy/live_view.py) serving Foxglove there.
 
     ``sets`` (``SERVICE.KEY=VALUE``) and ``config_file`` are per-service settings
     (deploy/settings.py); a bad one raises SettingsError before anything starts.
@@ -573,6 +597,8 @@ def run_stack(
         state_in = node.latest_input(node.keys.rec(node.keys.robot_state), RobotState)
         health_in = node.fifo_input(node.keys.health("*"), Health, capacity=4096)
         services = [s for s in specs if s.name != "router"]
+        if view_port is not None:
+            services.append(live_view_spec(router, plan.robot, view_port))
         for spec in services:
             stack.start(spec)
         wait_for_liveliness(stack, watch, plan.services, start_timeout, stop)
@@ -699,6 +725,9 @@ def _run_certs(args: argparse.Namespace, out: Path) -> Path | None:
     """The certificates of a secure run: ``--certs DIR``, else new ones in the run folder."""
     if args.certs and not args.secure:
         raise CertsError("--certs needs --secure")
+    if args.secure and getattr(args, "view", None) is not None:
+        # the live view has no identity of its own in the access-control list yet
+        raise CertsError("--view does not run with --secure yet (docs/security.md)")
     if not args.secure:
         return None
     if args.certs:
@@ -752,6 +781,7 @@ def run_main(args: argparse.Namespace) -> int:
             engage_at_s=None if args.no_engage else args.engage_at,
             placement=args.placement,
             certs=certs,
+            view_port=args.view,
         )
     except SettingsError as exc:
         print(f"telelocomotion run: {exc}", file=sys.stderr)

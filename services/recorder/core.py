@@ -8,6 +8,7 @@ import orjson
 
 from common.keys import Keys
 from common.messages import DecodeError, Message, decode_any, to_jsonable
+from common.recording import sim_time_ns
 
 
 def subscriptions(keys: Keys) -> tuple[str, ...]:
@@ -20,17 +21,23 @@ class Converted:
     topic: str
     kind: str
     data: bytes
-    publish_time_ns: int
+    log_time_ns: int  # sim time (the message's t), the recording's one time base
+    msg: Message
 
 
 def convert(keys: Keys, key: str, payload: bytes) -> Converted:
     """A wire message as recorded JSON, on its original topic. Raises DecodeError."""
     msg: Message = decode_any(payload)
     data = orjson.dumps(to_jsonable(msg))  # 30x faster than json.dumps on these arrays
-    # MCAP times are unsigned: a message stamped before its clock began (t < 0, e.g. the
-    # reference before the robot's time is known) is recorded at 0, its own t kept in data
-    publish = int(msg.t * 1e9) if msg.t > 0.0 else 0
-    return Converted(topic=keys.unrec(key), kind=msg.KIND, data=data, publish_time_ns=publish)
+    return Converted(keys.unrec(key), msg.KIND, data, sim_time_ns(msg.t), msg)
 
 
 __all__ = ["Converted", "DecodeError", "convert", "subscriptions"]
+
+
+TIME_BASE = {
+    "log_time": "sim time: the message's t in ns (t < 0 recorded at 0); Foxglove's clock "
+    "reads 1970-01-01 00:00:00 + sim seconds",
+    "publish_time": "the recorder's wall-clock receive time, ns since the Unix epoch",
+    "tick": "the 1 kHz step number in each message (t = tick * 0.001 s)",
+}
