@@ -10,7 +10,6 @@ import itertools
 import json
 import math
 import tomllib
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
