@@ -1,11 +1,13 @@
 """The whole distributed stack (launcher, 7 processes): real-time factor (also under the secure
-profile), realtime misses while walking and the realtime HMI -> motor chain."""
+profile and with the live view), realtime misses while walking and the realtime HMI -> motor
+chain."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import socket
 import tempfile
 import time
 from pathlib import Path
@@ -25,10 +27,12 @@ def _run(
     out: Path,
     placement: str = DEFAULT_PLACEMENT,
     certs: Path | None = None,
+    view_port: int | None = None,
 ) -> dict:
     result = run_stack(
-        scenario, mode, out, progress=False, timeout=600, placement=placement, certs=certs
-    )
+        scenario, mode, out, progress=False, timeout=600, placement=placement, certs=certs,
+        view_port=view_port,
+    )  # fmt: skip
     return write_report(out, scenario=scenario, mode=mode, wall_time_s=result.wall_time_s,
                         exit_codes=result.exit_codes, reason=result.reason)  # fmt: skip
 
@@ -76,6 +80,12 @@ def _latencies(mcap: Path) -> list[Row]:
 RTF_RUNS = 3
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def _host_speed_ms() -> float:
     """Best of 5 of a fixed pure-Python loop (ms): how fast this host is right now."""
     best = math.inf
@@ -102,20 +112,22 @@ def run() -> list[Row]:
         # This VM's speed drifts by +-20 % within minutes (a fixed CPU-bound loop does too),
         # so one run says little: several, each with the host's speed measured just before.
         # Placements alternate run by run, so that a slow stretch of the host hits both;
-        # the default placement again under the secure profile (docs/security.md: TLS + ACL).
+        # the default placement again under the secure profile (docs/security.md: TLS + ACL)
+        # and with the live view serving Foxglove (deploy/live_view.py, no client attached).
         certs = make_certs(Path(tmp) / "certs")
         arms = {
-            DEFAULT_PLACEMENT: (DEFAULT_PLACEMENT, None),
-            "split": ("split", None),
-            f"{DEFAULT_PLACEMENT}, secure": (DEFAULT_PLACEMENT, certs),
+            DEFAULT_PLACEMENT: (DEFAULT_PLACEMENT, None, None),
+            "split": ("split", None, None),
+            f"{DEFAULT_PLACEMENT}, secure": (DEFAULT_PLACEMENT, certs, None),
+            f"{DEFAULT_PLACEMENT}, live view": (DEFAULT_PLACEMENT, None, _free_port()),
         }
         by_placement: dict[str, list] = {label: [] for label in arms}
         for i in range(RTF_RUNS):
             for label, runs in by_placement.items():
-                placement, arm_certs = arms[label]
+                placement, arm_certs, view = arms[label]
                 host_ms = _host_speed_ms()
-                out = Path(tmp) / f"lockstep-{label.replace(', ', '-')}{i}"
-                m = _run("step-in-place", "lockstep", out, placement, arm_certs)
+                out = Path(tmp) / f"lockstep-{label.replace(', ', '-').replace(' ', '-')}{i}"
+                m = _run("step-in-place", "lockstep", out, placement, arm_certs, view)
                 runs.append((m["rtf"], host_ms, m))
         for placement, runs in by_placement.items():
             rtfs = [r for r, _, _ in runs]

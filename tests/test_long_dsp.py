@@ -34,12 +34,11 @@ def test_long_dsp_walks_then_stands_without_falling():
 
 
 # Pilot seeds of long-dsp the robot does not survive yet (docs/reference.md, "Long DSP"):
-# the held DSP's CoP is now kept inside the feet's support polygon and the footholds keep
-# the DCM near the landed foot (seeds 3, 4, 5 pass since), and since the pilot previews
-# the target (pilot.preview_s) and the robot does not overstep its capture point
-# (foothold.max_overstep) seeds 2 and 6 pass too; in seed 1 the robot's DCM is already
-# outside the polygon when the pilot lingers: no CoP of the feet can stop it.
-LONG_DSP_FALLS = {1}
+# none since the eleventh session. Seed 1 fell from the fifth to the tenth (its DCM left the
+# feet's polygon when the pilot lingered); the held DSP's CoP in the polygon, the cap on the
+# next-step DCM and the controller's contact-gated landing (docs/controller.md, "Landing")
+# are the defaults since.
+LONG_DSP_FALLS: set[int] = set()
 
 
 @pytest.mark.parametrize(
@@ -57,9 +56,7 @@ LONG_DSP_FALLS = {1}
     ],
 )
 def test_long_dsp_pilot_seeds(seed):
-    # the long-DSP options (off by default: they broke realtime walking, docs/results.md)
-    opts = {"reference": ["dsp_hold.cop_bound=polygon", "foothold.max_next_dcm=0.03"]}
-    res = run_scenario("long-dsp", seed=seed, stand_after_s=2.0, overrides=opts)
+    res = run_scenario("long-dsp", seed=seed, stand_after_s=2.0)
     assert not res.fell, f"seed {seed} fell at {res.fall_t:.2f} s: {res.fall_reason}"
     assert res.final_x > 2.7
 

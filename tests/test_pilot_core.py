@@ -26,6 +26,11 @@ NAMES = (
     "long-dsp",
     "stand-then-walk",
     "pause",
+    # beyond the paper (docs/results.md)
+    "fast",
+    "long-walk",
+    "reversals",
+    "push-walk",
 )
 
 

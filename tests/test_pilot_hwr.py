@@ -81,3 +81,27 @@ def test_with_visual_feedback_the_pilot_keeps_the_robot_on_the_target() -> None:
     overshoot = x.max() - segments[-1][3]
     assert 0.0 <= overshoot < 0.15
     assert x[-1] == pytest.approx(segments[-1][3], abs=0.05)
+
+
+@pytest.mark.slow
+def test_with_the_robot_in_the_loop_the_pilot_feels_it_and_keeps_it_on_the_target() -> None:
+    """The test above feeds the pilot a perfect robot and no RobotState, so the haptic force
+    it feels is zero. Here the whole loop runs (deploy/closed_loop.py): the reference makes
+    the haptic force from the real RobotState of the MuJoCo robot, and the pilot, feeling
+    it and watching the robot, keeps the robot on the target."""
+    from services.pilot.scenario import TargetTrajectory, load_scenario
+    from tests.closed_loop import run_scenario
+
+    res = run_scenario("velocity-tracking")
+    assert not res.fell
+    felt = np.abs(np.asarray(res.trace.haptic))
+    # the bilateral force is felt (it is 0 without a robot) and bounded (DESIGN section 6)
+    assert felt[:, 0].max() > 2.0 and felt[:, 1].max() > 2.0
+    assert felt[:, 0].max() <= 120.0 and felt[:, 1].max() <= 80.0
+    target = TargetTrajectory(load_scenario("velocity-tracking"))
+    t = np.asarray(res.trace.t)
+    x = np.asarray(res.trace.robot_com)[:, 0] - res.x0
+    for t0, _x0 in target.starts[1:]:  # at each change of the target's speed
+        i = int(np.searchsorted(t, t0))
+        assert x[i] == pytest.approx(target.at(t0)[0], abs=0.15), t0
+    assert x[-1] == pytest.approx(target.end_x, abs=0.1)

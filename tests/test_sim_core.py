@@ -126,6 +126,25 @@ def test_push_20n_is_an_event_and_the_robot_stays_up() -> None:
     assert st.qpos[2] == pytest.approx(ROBOT.stand_qpos[2], abs=0.02)
 
 
+def test_scheduled_pushes_fire_at_their_ticks_in_order() -> None:
+    from common.config import ConfigError, load
+
+    cfg = load(
+        SimConfig,
+        overrides=["sim.push.schedule=[[0.5, 0, 30, 0, 0.1], [0.2, 40, 0, 0, 0.05]]"],
+        env={},
+    )
+    core = SimCore(cfg)
+    st = core.state()
+    fired = []
+    for _ in range(800):
+        st = core.step(pd_command(st))
+        fired += [(e.tick, e.payload["force"], e.payload["ticks"]) for e in core.pop_events()]
+    assert fired == [(200, [40.0, 0.0, 0.0], 50), (500, [0.0, 30.0, 0.0], 100)]
+    with pytest.raises(ConfigError, match=r"sim.push.schedule\[0\]"):
+        load(SimConfig, overrides=["sim.push.schedule=[[1.0, 0, 30, 0]]"], env={})
+
+
 def test_large_push_fires_the_fall_detector() -> None:
     core = SimCore()
     run(core, 200)

@@ -118,6 +118,15 @@ class BlendConfig:
 
     width: float = 0.015  # s, time constant of the sigmoid
     duration: float = 0.06  # s, total blend window (centred sigmoid over this time)
+    # "timed": a landed leg loads over `duration` from its touchdown, whatever the ground
+    # says. "contact": its load grows only while its foot is measured touching (over
+    # landing_force), and until then the leg holds its foot where it touched down
+    # (world frame, pressed in by landing_press) instead of pushing on a ground it
+    # bounced off (docs/controller.md, "Landing"); after `landing_timeout` it loads anyway.
+    landing: Literal["timed", "contact"] = "contact"
+    landing_force: float = 3.0  # N on the foot: touching (the QP's load is not asked yet)
+    landing_press: float = 0.01  # m the held foot's target lies below where it touched down
+    landing_timeout: float = 0.2  # s
 
 
 @dataclass

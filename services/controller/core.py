@@ -152,6 +152,11 @@ class ControllerCore:
             G=self._G,
         )
         self._swing_q_d = [self.q_stand[:5].copy(), self.q_stand[5:].copy()]
+        # a landed leg under blend.landing = "contact": its loaded time since touchdown and
+        # where its foot touched down (world), held until it is loaded
+        self._landing = cfg.blend.landing == "contact"
+        self._loaded_s = [math.inf, math.inf]
+        self._land_pos = [np.zeros(3), np.zeros(3)]
         self._leg_js = [slice(0, 5), slice(5, 10)]
         # Eq. 12's posture targets and gains over both legs (stance_torque does both at once)
         self._q_post = self.q_stand.copy()
@@ -169,6 +174,7 @@ class ControllerCore:
 
     def reset(self) -> None:
         self.sm.reset()
+        self._loaded_s = [math.inf, math.inf]
         self.f_last = np.tile([0.0, 0.0, self.mass * self.cfg.g / 4.0], 4)
         self.fail_count = 0
         self.faulted = False
@@ -232,6 +238,8 @@ class ControllerCore:
         sm = self.sm
         sm.update(t, ref, foot_force, kin.foot_pos)
         events.extend(sm.events)
+        if self._landing:
+            self._update_landing(t, foot_force)
 
         # -- Eq. 10: desired wrench ---------------------------------------------------------
         if self.stand_target is None:
@@ -263,12 +271,15 @@ class ControllerCore:
         fz_max = self.cfg.qp.fz_max
         swing_w = [0.0, 0.0]
         fz_ub = self._fz_ub
+        loaded_s = self._loaded_s
         for leg in (LEFT, RIGHT):
-            sig = sigmoid_blend(t - sm.leg_changed[leg], bl.duration, bl.width)
             if sm.leg_mode[leg] == SWING:
+                sig = sigmoid_blend(t - sm.leg_changed[leg], bl.duration, bl.width)
                 load = 1.0 - sig  # unloading after liftoff
                 swing_w[leg] = sig
             else:
+                since = loaded_s[leg] if self._landing else t - sm.leg_changed[leg]
+                sig = sigmoid_blend(since, bl.duration, bl.width)
                 load = sig  # loading after touchdown
                 swing_w[leg] = 1.0 - sig
             ub = fz_max if load >= 1.0 else load * 0.5 * mg
@@ -381,6 +392,29 @@ class ControllerCore:
         )
         return cmd, status, events
 
+    def _update_landing(self, t: float, foot_force: tuple[float, float]) -> None:
+        """blend.landing = "contact": a landed leg's load grows with its loaded time."""
+        sm, bl = self.sm, self.cfg.blend
+        for kind, payload in sm.events:
+            if kind == "touchdown":
+                leg = payload["side"]
+                self._loaded_s[leg] = 0.0
+                pos = self._land_pos[leg]
+                pos[:] = self.kin.foot_pos[leg]
+                pos[2] -= self.cfg.blend.landing_press
+            elif kind == "step_start":
+                self._loaded_s[payload["swing"]] = math.inf
+        for leg in (LEFT, RIGHT):
+            if (
+                sm.leg_mode[leg] != SWING
+                and self._loaded_s[leg] < bl.duration
+                and (
+                    foot_force[leg] > bl.landing_force
+                    or t - sm.leg_changed[leg] >= bl.landing_timeout  # then it loads anyway
+                )
+            ):
+                self._loaded_s[leg] += self.dt
+
     # ------------------------------------------------------------------------------
     def _swing_joint_targets(
         self, leg: int, ref: Reference | None, t: float, robot: RobotState, yaw_d: float
@@ -389,8 +423,22 @@ class ControllerCore:
         st = self.sm.step
         kin = self.kin
         if st is None or st.swing != leg:
-            # blending out after touchdown: hold the last swing joint target
-            return self._swing_q_d[leg], np.zeros(5)
+            if not self._landing:
+                # blending out after touchdown: hold the last swing joint target
+                return self._swing_q_d[leg], np.zeros(5)
+            # landing: hold the foot where it touched down, and press it down at the late
+            # touchdown's speed until it is on the ground (a foot left hovering over it, in
+            # a double support the QP counts on, lets the robot roll over the other foot)
+            pos = self._land_pos[leg].copy()
+            sink = self.cfg.swing.late_descent_speed
+            pos[2] -= sink * (t - self.sm.leg_changed[leg])
+            v_rel = -np.dot(kin.J_feet_base[leg], robot.qvel[:6])
+            v_rel[2] -= sink
+            q_d, qd_d = self.ik.solve_with_rate(
+                leg, pos, v_rel, FD_DT, robot.qpos[:3], kin.R, yaw_d
+            )
+            self._swing_q_d[leg] = q_d
+            return q_d, qd_d
         sc = self.cfg.swing
         p_f = self._foothold(leg, st.stance, ref, robot)
         z_cl = ref.z_cl if ref is not None else self.cfg.gait.z_cl

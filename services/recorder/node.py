@@ -50,7 +50,8 @@ class RecorderNode(Node):
         try:
             self.session_writer = SessionWriter(
                 self._file, cfg, chunk_kib=rc.chunk_kib, compression=rc.compression,
-                foxglove=rc.foxglove, scene_hz=rc.scene_hz, run_folder=self.path.parent,
+                foxglove=rc.foxglove_now(cfg.timing.mode), scene_hz=rc.scene_hz,
+                run_folder=self.path.parent,
             )  # fmt: skip
         except ValueError:
             self._file.close()

@@ -79,11 +79,11 @@ class FootholdConfig:
     # the robot's DCM at the start of its next step, ahead of the new stance foot, at
     # most this much [m] (inf: as the scaled HWR wants): a DCM far ahead of the landed
     # foot leaves the double support's polygon, and a DSP the pilot then lingers in cannot
-    # be stopped by any CoP of the feet (docs/reference.md, "Long DSP"). Off (None) by
-    # default: with it (0.03) and dsp_hold.cop_bound = "polygon", long-dsp holds for 7 of
-    # 10 pilot seeds in lockstep instead of 4, but realtime velocity-tracking fell for 12
-    # of 12 drawn pilots (docs/results.md); realtime is the product's mode
-    max_next_dcm: float | None = None  # None: no cap
+    # be stopped by any CoP of the feet (docs/reference.md, "Long DSP"). With
+    # dsp_hold.cop_bound = "polygon" and the controller's contact-gated landing (the
+    # defaults since the eleventh session) long-dsp holds for 11 of 12 drawn pilots in
+    # lockstep (docs/results.md); None: no cap (the seventh session's realtime falls)
+    max_next_dcm: float | None = 0.03
     # a stop or a reversal: the robot's DCM at the start of its next step may lie at most
     # this far behind the new stance foot when the robot moves forward (ahead of it when
     # it moves backward) [m]. The pilot brakes a step by stepping past its capture point
@@ -155,7 +155,7 @@ class DspHoldConfig:
     # together, in the robot frame, inside the support polygon of the robot's two line
     # feet shrunk by polygon_margin; services/reference/support.py) or "box" (per axis:
     # sagittal in the HWR with cop_heel_x / cop_toe_x, frontal with cop_inset_y; before)
-    cop_bound: Literal["polygon", "box"] = "box"  # "polygon": see foothold.max_next_dcm
+    cop_bound: Literal["polygon", "box"] = "polygon"  # see foothold.max_next_dcm
     polygon_margin: float = 0.02
     # a DCM inside the shrunk polygon may use this share of the way from it to the raw
     # edge when the shrunk one leaves no room (0: it stops at the shrunk edge; tried 0.5:

@@ -5,9 +5,10 @@ Numbers and why they are what they are: docs/robot.md (fall detection, damping, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
-from common.config import ServiceConfig
+from common.config import ConfigError, ServiceConfig
 
 
 @dataclass
@@ -30,6 +31,23 @@ class PushConfig:
     duration: float = 0.1  # s
     max_force: float = 2000.0  # N; larger requests are refused (a typo, not a push)
     max_duration: float = 5.0  # s
+    # pushes at set times of the robot's clock, each [t, fx, fy, fz, duration] (s, N, s):
+    # push studies repeat exactly in lockstep (docs/robot.md, "Pushes")
+    schedule: list[list[float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        for i, item in enumerate(self.schedule):
+            ok = isinstance(item, list) and len(item) == 5
+            if not ok or not all(isinstance(v, int | float) and math.isfinite(v) for v in item):
+                raise ConfigError(
+                    f"sim.push.schedule[{i}] = {item!r}: allowed values: "
+                    "[t, fx, fy, fz, duration] (5 finite numbers)"
+                )
+            if not (item[0] >= 0.0 and 0.0 < item[4] <= self.max_duration):
+                raise ConfigError(
+                    f"sim.push.schedule[{i}] = {item!r}: allowed: t >= 0, "
+                    f"0 < duration <= {self.max_duration}"
+                )
 
 
 @dataclass

@@ -97,6 +97,12 @@ class SimCore:
         self._f6 = np.zeros(6)
         self._push_force = np.zeros(6)
         self._push_ticks = 0
+        # sim.push.schedule as (tick, force, duration), by time
+        self._schedule = sorted(
+            (round(t / self.dt), [fx, fy, fz], dur)
+            for t, fx, fy, fz, dur in self.cfg.sim.push.schedule
+        )
+        self._next_push = 0
         self._state: RobotState | None = None
         self._warnings = 0
         self._warn_seen = b""  # warning counts at the last check (bytes: a cheap compare)
@@ -162,6 +168,13 @@ class SimCore:
                 self._bad_mode += 1
                 tau = self._damp(self.cfg.sim.estop_damping)
         np.copyto(self._ctrl, tau)
+        if (
+            self._next_push < len(self._schedule)
+            and self.tick >= self._schedule[self._next_push][0]
+        ):
+            _, f, dur = self._schedule[self._next_push]
+            self._next_push += 1
+            self.push(f, dur)
         if self._push_ticks > 0:
             np.copyto(self._torso_xfrc, self._push_force)
             self._push_ticks -= 1

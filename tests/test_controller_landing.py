@@ -1,0 +1,84 @@
+"""Landing (`blend.landing`): a landed leg is loaded only once its foot is on the ground.
+
+The controller stepping in place in the MuJoCo sim with the scripted reference; at the
+first touchdown the foot's measured contact is taken away for a while (as when a fast foot
+bounces off the ground) and the controller's response is compared for the two landings
+(docs/controller.md, "Landing").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from common.config import load
+from common.messages import LEFT, RIGHT, RobotState
+from services.controller.config import ControllerConfig
+from services.controller.core import ControllerCore
+from services.controller.scripted import ScriptedConfig, ScriptedReference
+from services.sim.config import SimConfig
+from services.sim.core import SimCore
+
+pytestmark = pytest.mark.timeout(120)
+
+BOUNCE_TICKS = 40  # the foot measured off the ground after its touchdown [ms]
+
+
+def _without_contact(st: RobotState, leg: int) -> RobotState:
+    force = st.contact_force.copy()
+    force[2 * leg : 2 * leg + 2] = 0.0
+    return RobotState(
+        tick=st.tick,
+        qpos=st.qpos,
+        qvel=st.qvel,
+        contact_force=force,
+        com_pos=st.com_pos,
+        com_vel=st.com_vel,
+        foot_pos=st.foot_pos,
+    )
+
+
+def _first_landing(landing: str):
+    """Step in place until the first touchdown, then hide that foot's contact from the
+    controller for BOUNCE_TICKS; per hidden tick: the QP's normal-force bound on the
+    landed foot and the landed foot's world position."""
+    cfg = load(ControllerConfig, overrides=[f'blend.landing="{landing}"'], env={})
+    ctl = ControllerCore(cfg)
+    sim = SimCore(load(SimConfig, env={}))
+    ref = ScriptedReference(ScriptedConfig(t_stand=0.3), sim.state())
+    prev = None
+    landed: int | None = None
+    ub, feet = [], []
+    for k in range(3000):
+        st = sim.state()
+        shown = st if landed is None else _without_contact(st, landed)
+        cmd, _, events = ctl.step(shown, prev, k)
+        if landed is not None:
+            ub.append(float(ctl.info.fz_ub[2 * landed]))
+            feet.append(st.foot_pos[landed].copy())
+            if len(ub) == BOUNCE_TICKS:
+                return landed, np.asarray(ub), np.asarray(feet)
+        for kind, payload in events:
+            if kind == "touchdown" and landed is None:
+                landed = int(payload["side"])
+        prev = ref.step(k, st)
+        sim.step(cmd)
+        assert not sim.fallen
+    raise AssertionError("no touchdown in 3 s of stepping")
+
+
+def test_a_foot_off_the_ground_after_touchdown_is_not_loaded():
+    leg, ub, _ = _first_landing("contact")
+    assert leg in (LEFT, RIGHT)
+    # the landing's first tick counted (contact at touchdown), then no more: the QP may
+    # ask the foot for at most the load of a few milliseconds of its 60 ms ramp
+    assert ub.max() < 0.02 * 15.8 * 9.81
+    # the timed blend loads it regardless: 40 ms into its 60 ms ramp, over half of the
+    # 0.5 m g it bounds a landed foot by until the ramp ends
+    _, ub_timed, _ = _first_landing("timed")
+    assert ub_timed[-1] > 0.25 * 15.8 * 9.81
+
+
+def test_a_landed_foot_off_the_ground_is_held_where_it_touched_down():
+    _, _, feet = _first_landing("contact")
+    assert np.linalg.norm(feet[-1, :2] - feet[0, :2]) < 0.01
