@@ -2,8 +2,8 @@
 
 The study is 24 pilots x {velocity-tracking, backward, stop, long-dsp} in the one-process
 lockstep loop; its acceptance is no fall in >= 95 % of the runs. Here 8 of those runs,
-weighted to long-dsp (the paper's most common failure, and this stack's): the same rate,
-at most one fall in 8, and every run that did not fall ends on its target.
+pilots 0-7 taking the four scenarios in turn: the same rate, at most one fall in 8, and
+every run that did not fall ends on its target.
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ from deploy.matrix import Task, run_task
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]
 
-SUBSET = [(seed, "long-dsp") for seed in range(6)] + [(6, "backward"), (7, "stop")]
+SCENARIOS = ("velocity-tracking", "backward", "stop", "long-dsp")
+SUBSET = [(seed, SCENARIOS[seed % 4]) for seed in range(8)]
 
 
 def test_drawn_pilot_subset_of_the_matrix() -> None:

@@ -123,9 +123,12 @@ class BlendConfig:
     # landing_force), and until then the leg holds its foot where it touched down
     # (world frame, pressed in by landing_press) instead of pushing on a ground it
     # bounced off (docs/controller.md, "Landing"); after `landing_timeout` it loads anyway.
-    landing: Literal["timed", "contact"] = "contact"
+    # An option: long-dsp 11 of 12 drawn pilots with it (7 without), but the reference's
+    # scripted closed loop falls with it at 2.96 s (docs/results.md, "Long DSP, eleventh").
+    landing: Literal["timed", "contact"] = "timed"
     landing_force: float = 3.0  # N on the foot: touching (the QP's load is not asked yet)
     landing_press: float = 0.01  # m the held foot's target lies below where it touched down
+    landing_sink_speed: float = 0.3  # m/s the held target sinks on ticks the foot is off
     landing_timeout: float = 0.2  # s
 
 

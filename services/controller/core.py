@@ -157,6 +157,8 @@ class ControllerCore:
         self._landing = cfg.blend.landing == "contact"
         self._loaded_s = [math.inf, math.inf]
         self._land_pos = [np.zeros(3), np.zeros(3)]
+        self._sunk = [0.0, 0.0]  # how far its target has sunk below that while off the ground
+        self._touching = [True, True]
         self._leg_js = [slice(0, 5), slice(5, 10)]
         # Eq. 12's posture targets and gains over both legs (stance_torque does both at once)
         self._q_post = self.q_stand.copy()
@@ -399,21 +401,22 @@ class ControllerCore:
             if kind == "touchdown":
                 leg = payload["side"]
                 self._loaded_s[leg] = 0.0
+                self._sunk[leg] = 0.0
                 pos = self._land_pos[leg]
                 pos[:] = self.kin.foot_pos[leg]
                 pos[2] -= self.cfg.blend.landing_press
             elif kind == "step_start":
                 self._loaded_s[payload["swing"]] = math.inf
+        sink = bl.landing_sink_speed * self.dt
         for leg in (LEFT, RIGHT):
-            if (
-                sm.leg_mode[leg] != SWING
-                and self._loaded_s[leg] < bl.duration
-                and (
-                    foot_force[leg] > bl.landing_force
-                    or t - sm.leg_changed[leg] >= bl.landing_timeout  # then it loads anyway
-                )
-            ):
+            if sm.leg_mode[leg] == SWING or self._loaded_s[leg] >= bl.duration:
+                continue
+            touching = foot_force[leg] > bl.landing_force
+            self._touching[leg] = touching
+            if touching or t - sm.leg_changed[leg] >= bl.landing_timeout:  # then loads anyway
                 self._loaded_s[leg] += self.dt
+            if not touching:
+                self._sunk[leg] += sink
 
     # ------------------------------------------------------------------------------
     def _swing_joint_targets(
@@ -426,14 +429,14 @@ class ControllerCore:
             if not self._landing:
                 # blending out after touchdown: hold the last swing joint target
                 return self._swing_q_d[leg], np.zeros(5)
-            # landing: hold the foot where it touched down, and press it down at the late
-            # touchdown's speed until it is on the ground (a foot left hovering over it, in
+            # landing: hold the foot where it touched down, pressed in; while it is off the
+            # ground its target sinks at the late touchdown's speed (a foot left hovering, in
             # a double support the QP counts on, lets the robot roll over the other foot)
             pos = self._land_pos[leg].copy()
-            sink = self.cfg.swing.late_descent_speed
-            pos[2] -= sink * (t - self.sm.leg_changed[leg])
+            pos[2] -= self._sunk[leg]
             v_rel = -np.dot(kin.J_feet_base[leg], robot.qvel[:6])
-            v_rel[2] -= sink
+            if not self._touching[leg]:
+                v_rel[2] -= self.cfg.blend.landing_sink_speed
             q_d, qd_d = self.ik.solve_with_rate(
                 leg, pos, v_rel, FD_DT, robot.qpos[:3], kin.R, yaw_d
             )

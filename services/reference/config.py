@@ -79,10 +79,10 @@ class FootholdConfig:
     # the robot's DCM at the start of its next step, ahead of the new stance foot, at
     # most this much [m] (inf: as the scaled HWR wants): a DCM far ahead of the landed
     # foot leaves the double support's polygon, and a DSP the pilot then lingers in cannot
-    # be stopped by any CoP of the feet (docs/reference.md, "Long DSP"). With
-    # dsp_hold.cop_bound = "polygon" and the controller's contact-gated landing (the
-    # defaults since the eleventh session) long-dsp holds for 11 of 12 drawn pilots in
-    # lockstep (docs/results.md); None: no cap (the seventh session's realtime falls)
+    # be stopped by any CoP of the feet (docs/reference.md, "Long DSP"). With it and
+    # dsp_hold.cop_bound = "polygon" (the defaults since the eleventh session) long-dsp
+    # holds for 7 of 12 drawn pilots in lockstep instead of 3, 11 of 12 with the
+    # controller's blend.landing = "contact" (docs/results.md); None: no cap
     max_next_dcm: float | None = 0.03
     # a stop or a reversal: the robot's DCM at the start of its next step may lie at most
     # this far behind the new stance foot when the robot moves forward (ahead of it when
