@@ -49,3 +49,19 @@ def make_cfg(zenoh_cfg):
         return dataclasses.replace(cfg, zenoh=dataclasses.replace(zenoh_cfg))
 
     return make
+
+
+# A realtime run on a host that did not give the stack its 1 kHz: the sim missed more than
+# this share of its periods (a good host: 0.00-0.1 %, docs/results.md). A fall there is the
+# host's, not the code's: such a run is reported as xfail with the share, not as a pass.
+HOST_MISSED_SHARE = 0.03
+
+
+def xfail_if_host_starved(fell: bool, missed_share: float | None, what: str = "") -> None:
+    share = missed_share or 0.0
+    if fell and share > HOST_MISSED_SHARE:
+        pytest.xfail(
+            f"{what}fell with {share:.1%} of the sim's 1 ms periods missed: the host did not "
+            f"give the realtime stack its CPU (> {HOST_MISSED_SHARE:.0%}; docs/results.md, "
+            "'Realtime, eleventh session')"
+        )

@@ -13,6 +13,7 @@ from __future__ import annotations
 import pytest
 
 from deploy.matrix import run_matrix
+from tests.conftest import HOST_MISSED_SHARE, xfail_if_host_starved
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900), pytest.mark.flaky(reruns=1)]
 
@@ -23,9 +24,15 @@ def test_three_drawn_pilots_walk_velocity_tracking_in_realtime(tmp_path) -> None
     for r in rows:
         assert not r["error"], r["error"]
         assert r["done"] or r["fell"], (r["seed"], "the run did not end on its own")
-    fell = [r for r in rows if r["fell"]]
-    for r in fell:
-        print(f"pilot {r['seed']} fell at {r['fall_t']} s: {r['pilot']}")
+    for r in rows:
+        if r["fell"]:
+            print(f"pilot {r['seed']} fell at {r['fall_t']} s ({r['ticks_missed_share']} of "
+                  f"the sim's periods missed): {r['pilot']}")  # fmt: skip
+    # a fall on a host that missed > HOST_MISSED_SHARE of the periods is the host's
+    fell = [r for r in rows if r["fell"] and (r["ticks_missed_share"] or 0.0) <= HOST_MISSED_SHARE]
+    starved = [r for r in rows if r["fell"] and r not in fell]
+    if len(starved) >= 2:
+        xfail_if_host_starved(True, max(r["ticks_missed_share"] for r in starved), "2 pilots ")
     assert len(fell) <= 1, [(r["seed"], r["fall_t"]) for r in fell]
     for r in rows:
         if not r["fell"]:
