@@ -9,12 +9,8 @@
 # packets from (the pilot binds it); TL_HMI_BIND the gateway's bind address.
 # Per-service settings of `telelocomotion run|up --set SERVICE.KEY=VALUE` (or --config
 # FILE.toml) are appended to that service's command as `--set KEY=VALUE` (deploy/settings.py).
-# Scheduling: the robot's loop (sim, controller, reference, gateway) runs SCHED_FIFO at
-# TL_RT_PRIORITY (one priority for all, so that none preempts another; 0 = the normal
-# policy); the pilot (in a lab, the cRIO and a person on another machine) and the recorder
-# at TL_RT_PRIORITY_AUX, the normal policy by default: at SCHED_FIFO their load on the
-# human side's CPU brought the kernel's RT throttling (95 % per second) within reach on a
-# slow stretch of a 2-core host, and it froze the loop for tens of ms (docs/results.md). Containers get it as a capability
+# Scheduling: every service runs SCHED_FIFO at TL_RT_PRIORITY (one priority for all, so
+# that none preempts another; 0 = the normal policy). Containers get it as a capability
 # (cap_add SYS_NICE, ulimits rtprio), not as root: the image runs as user `tele`.
 # CPU placement inside containers: timing.cpus pins each service's threads (TL_CPUS_*);
 # to also fence the container, uncomment its `cpuset:` line (the same CPUs, as a string).
@@ -75,7 +71,7 @@ services:
     command: >-
       python -m services.recorder --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
-      --set timing.rt_priority=${TL_RT_PRIORITY_AUX:-0}
+      --set timing.rt_priority=${TL_RT_PRIORITY:-1}
       --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
       --set recorder.path="${TL_OUT:-runs/latest}/session.mcap"
     healthcheck:
@@ -153,7 +149,7 @@ services:
     command: >-
       python -m services.pilot --mode ${TL_MODE:-lockstep} --connect ${TL_ROUTER:-tcp/127.0.0.1:7447}
       --listen ${TL_PEER_LISTEN:-tcp/127.0.0.1:0}
-      --set timing.rt_priority=${TL_RT_PRIORITY_AUX:-0}
+      --set timing.rt_priority=${TL_RT_PRIORITY:-1}
       --set timing.cpus=${TL_CPUS_HUMAN:-[1]}
       --set pilot.scenario="${TL_SCENARIO:-velocity-tracking}"
       --set udp.gateway_port=${TL_HMI_PORT:-54003}

@@ -497,11 +497,11 @@ class RunResult:
 
 
 def stack_priority(specs: Sequence[ServiceSpec]) -> int:
-    """The sim's ``timing.rt_priority`` in compose.yaml, the robot loop's level (0 if it sets
-    none; the last one counts, as in the loader)."""
+    """The recorder's ``timing.rt_priority`` in compose.yaml (0 if it sets none; the last
+    one counts, as in the loader)."""
     priority = 0
     for spec in specs:
-        if spec.name == "sim":
+        if spec.name == "recorder":
             for arg in spec.argv:
                 if arg.startswith("timing.rt_priority="):
                     priority = int(arg.split("=", 1)[1])
@@ -536,10 +536,9 @@ def run_stack(
     (deploy/settings.py); a bad one raises SettingsError before anything starts.
     ``header`` is printed once they are valid.
 
-    The launcher watches the run at the recorder's level in compose.yaml (the normal
-    policy since the eleventh session, with the pilot: docs/results.md; at SCHED_FIFO with
-    them the realtime stack missed more periods). Under the normal policy a stack that keeps
-    both CPUs busy at SCHED_FIFO would starve it, and it would see the scenario's end late.
+    The launcher watches the run at the stack's SCHED_FIFO level (the recorder's in
+    compose.yaml): under the normal policy a stack that keeps both CPUs busy at SCHED_FIFO
+    starves it, and it would see the scenario's end, and stop the run, late in sim time.
     """
     from common.config import ServiceConfig
     from common.messages import Event, Health, RobotState
