@@ -57,11 +57,11 @@ def make_cfg(zenoh_cfg):
 HOST_MISSED_SHARE = 0.03
 
 
-def xfail_if_host_starved(fell: bool, missed_share: float | None, what: str = "") -> None:
+def xfail_if_host_starved(failed: bool, missed_share: float | None, what: str = "") -> None:
     share = missed_share or 0.0
-    if fell and share > HOST_MISSED_SHARE:
+    if failed and share > HOST_MISSED_SHARE:
         pytest.xfail(
-            f"{what}fell with {share:.1%} of the sim's 1 ms periods missed: the host did not "
+            f"{what}failed with {share:.1%} of the sim's 1 ms periods missed: the host did not "
             f"give the realtime stack its CPU (> {HOST_MISSED_SHARE:.0%}; docs/results.md, "
             "'Realtime, eleventh session')"
         )

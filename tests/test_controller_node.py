@@ -16,6 +16,7 @@ from services.controller.node import ControllerNode
 from services.controller.scripted_node import ScriptedRefConfig, ScriptedReferenceNode
 from services.sim.config import SimConfig, SimSettings
 from services.sim.node import SimNode
+from tests.conftest import xfail_if_host_starved
 
 KEYS = Keys("tello")
 
@@ -125,6 +126,8 @@ def test_realtime_controller_holds_the_realtime_sim(make_cfg, zenoh_cfg):
         time.sleep(0.2)
         sim.start()
         assert _wait(lambda: sim.core.tick >= 1500, 30.0)
+        missed = sim.counters.get("overruns", 0) / max(sim.core.tick, 1)
+        xfail_if_host_starved(sim.core.fallen or ctl.core.n_ticks <= 1000, missed)
         assert not sim.core.fallen, sim.core.fall_reason
         assert ctl.core.n_ticks > 1000  # answered most states (some are skipped when late)
         assert ctl.core.n_qp_failed == 0
