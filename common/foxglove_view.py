@@ -311,19 +311,7 @@ class FoxgloveView:
         out = []
         ref, status = self._reference, self._status
         if ref is not None:
-            fh = ref.foothold
-            out.append(
-                entity(
-                    "planned_foothold",
-                    cylinders=[
-                        fm.CylinderPrimitive(
-                            pose=_pose((fh[0], fh[1], 0.002)),
-                            size=FOOTHOLD_SIZE,
-                            color=YELLOW,
-                        )
-                    ],
-                )
-            )
+            out.append(_foothold_marker(entity, "planned_foothold", ref.foothold, 0.002, YELLOW))
             out.append(
                 entity(
                     "reference_com",
@@ -350,18 +338,7 @@ class FoxgloveView:
             out.append(entity("controller_cop", **prims))
             if ref is not None and np.any(status.foothold_shift):
                 fh = ref.foothold + status.foothold_shift
-                out.append(
-                    entity(
-                        "shifted_foothold",
-                        cylinders=[
-                            fm.CylinderPrimitive(
-                                pose=_pose((fh[0], fh[1], 0.003)),
-                                size=FOOTHOLD_SIZE,
-                                color=RED_ORANGE,
-                            )
-                        ],
-                    )
-                )
+                out.append(_foothold_marker(entity, "shifted_foothold", fh, 0.003, RED_ORANGE))
         return out
 
     # -- once ---------------------------------------------------------------------------
@@ -421,3 +398,13 @@ def _geom_primitives(model: mujoco.MjModel, g: int, prims: dict[str, list]) -> N
                         pose=_pose(pos + sign * axis, quat), size=_v3((d, d, d)), color=color
                     )
                 )
+
+
+def _foothold_marker(entity: Callable[..., Any], name: str, fh: Any, z: float, color: Any) -> Any:
+    """A flat disc at the foothold (world x, y), ``z`` above the ground."""
+    return entity(
+        name,
+        cylinders=[
+            fm.CylinderPrimitive(pose=_pose((fh[0], fh[1], z)), size=FOOTHOLD_SIZE, color=color)
+        ],
+    )
