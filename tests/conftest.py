@@ -65,3 +65,15 @@ def xfail_if_host_starved(failed: bool, missed_share: float | None, what: str = 
             f"give the realtime stack its CPU (> {HOST_MISSED_SHARE:.0%}; docs/results.md, "
             "'Realtime, eleventh session')"
         )
+
+
+def wait_until(pred, timeout: float = 5.0) -> bool:
+    """Poll ``pred`` every 20 ms until it holds (True) or ``timeout`` s pass (False)."""
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False

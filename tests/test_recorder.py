@@ -18,17 +18,13 @@ from common.node import LivelinessWatch, Node, declare_publisher
 from common.recording import load_by_kind, read_records
 from services.recorder.config import RecorderConfig, RecorderTable
 from services.recorder.node import RecorderNode
+from tests.conftest import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _wait(pred, timeout=10.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return False
+def _wait(pred, timeout: float = 10.0) -> bool:
+    return wait_until(pred, timeout)
 
 
 def test_records_json_with_schemas_and_decimates(make_cfg, tmp_path) -> None:

@@ -34,7 +34,7 @@ from common.node import (
 )
 from deploy.certs import CertsError, identities, make_certs
 from deploy.security import SECURE_CONFIG, operator_zenoh
-from tests.conftest import free_port
+from tests.conftest import free_port, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = Keys()
@@ -204,12 +204,7 @@ def test_a_session_without_a_lab_certificate_cannot_connect(secure_router, certs
 # the access-control list
 # ----------------------------------------------------------------------------------------
 def _wait_for(pred, timeout: float = 5.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return False
+    return wait_until(pred, timeout)
 
 
 def test_only_the_reference_may_put_the_haptic_command(secure_router, certs) -> None:
