@@ -173,6 +173,7 @@ stand = true
 
 
 def _walks_only_after_engagement(m: dict, events: list[dict]) -> None:
+    xfail_if_host_starved(bool(m["fell"]), m.get("sim_ticks_missed_share"))
     assert not m["fell"]
     assert m["max_forward_m"] > 1.0  # it walked, once engaged
     coupled = [

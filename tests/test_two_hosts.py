@@ -105,34 +105,13 @@ class Host:
         )
 
     def operator(self, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-        """`telelocomotion ARGS` (deploy.cli.main) with the session given 0.3 s to learn the
-        routes before it queries: `ctl` queries as soon as its session opens, before the
-        route to the service's queryable exists, and gets an immediate "no reply" across
-        hosts (measured here: 0 s fails every time, 0.2 s always works). Remove once
-        deploy/status.py waits for the routes itself."""
-        code = (
-            "import sys, time\n"
-            "import deploy.status as st\n"
-            "_open = st._session\n"
-            "def _settled(router):\n"
-            "    s = _open(router)\n"
-            "    time.sleep(0.3)\n"
-            "    return s\n"
-            "st._session = _settled\n"
-            "from deploy.cli import main\n"
-            "sys.exit(main(sys.argv[1:]))\n"
-        )
-        cmd = ["ip", "netns", "exec", self.ns, PY, "-c", code, *args]
+        """`telelocomotion ARGS` run from this host (ctl waits for the route itself)."""
+        cmd = ["ip", "netns", "exec", self.ns, PY, "-m", "deploy.cli", *args]
         return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
 
 
 def _ctl(host: Host, router: str, service: str, op: str, *args: str, tries: int = 8) -> dict:
-    """`telelocomotion ctl` from a namespace.
-
-    A fresh ctl session queries at once, and its first query can go out before the route
-    to the service's queryable exists (an immediate "no reply": measured here, a 0.2 s
-    wait after opening the session is enough). The ops used here are idempotent: retry.
-    """
+    """`telelocomotion ctl` from a namespace; the ops used here are idempotent: retry."""
     reply: dict = {}
     for _ in range(tries):
         try:
