@@ -1,9 +1,9 @@
 """Landing (`blend.landing`): a landed leg is loaded only once its foot is on the ground.
 
 The controller stepping in place in the MuJoCo sim with the scripted reference; at the
-first touchdown the foot's measured contact is taken away for a while (as when a fast foot
-bounces off the ground) and the controller's response is compared for the two landings
-(docs/controller.md, "Landing").
+first touchdown the foot's measured contact is taken away for a while and the robot shown
+to the controller 2 cm higher than it is (as when a fast foot bounces off the ground), and
+the controller's response is compared for the two landings (docs/controller.md, "Landing").
 """
 
 from __future__ import annotations
@@ -22,14 +22,17 @@ from services.sim.core import SimCore
 pytestmark = pytest.mark.timeout(120)
 
 BOUNCE_TICKS = 40  # the foot measured off the ground after its touchdown [ms]
+BOUNCE_HEIGHT = 0.02  # m the robot is shown above where it is while the foot "bounces"
 
 
-def _without_contact(st: RobotState, leg: int) -> RobotState:
+def _without_contact(st: RobotState, leg: int, lift: float) -> RobotState:
     force = st.contact_force.copy()
     force[2 * leg : 2 * leg + 2] = 0.0
+    qpos = st.qpos.copy()
+    qpos[2] += lift
     return RobotState(
         tick=st.tick,
-        qpos=st.qpos,
+        qpos=qpos,
         qvel=st.qvel,
         contact_force=force,
         com_pos=st.com_pos,
@@ -38,10 +41,10 @@ def _without_contact(st: RobotState, leg: int) -> RobotState:
     )
 
 
-def _first_landing(landing: str):
+def _first_landing(landing: str, lift: float = BOUNCE_HEIGHT):
     """Step in place until the first touchdown, then hide that foot's contact from the
-    controller for BOUNCE_TICKS; per hidden tick: the QP's normal-force bound on the
-    landed foot and the landed foot's world position."""
+    controller for BOUNCE_TICKS and show it the robot ``lift`` higher; per hidden tick: the
+    QP's normal-force bound on the landed foot and the landed foot's world position."""
     cfg = load(ControllerConfig, overrides=[f'blend.landing="{landing}"'], env={})
     ctl = ControllerCore(cfg)
     sim = SimCore(load(SimConfig, env={}))
@@ -51,7 +54,7 @@ def _first_landing(landing: str):
     ub, feet = [], []
     for k in range(3000):
         st = sim.state()
-        shown = st if landed is None else _without_contact(st, landed)
+        shown = st if landed is None else _without_contact(st, landed, lift)
         cmd, _, events = ctl.step(shown, prev, k)
         if landed is not None:
             ub.append(float(ctl.info.fz_ub[2 * landed]))
@@ -82,3 +85,10 @@ def test_a_foot_off_the_ground_after_touchdown_is_not_loaded():
 def test_a_landed_foot_off_the_ground_is_held_where_it_touched_down():
     _, _, feet = _first_landing("contact")
     assert np.linalg.norm(feet[-1, :2] - feet[0, :2]) < 0.01
+
+
+def test_a_foot_resting_where_it_landed_is_loaded_at_any_force():
+    # on the ground at the height it touched down at, a foot measured at 0 N loads on time
+    # (a light touch is not a bounce: the reference's closed-loop test fell without this)
+    _, ub, _ = _first_landing("contact", lift=0.0)
+    assert ub[-1] > 0.25 * 15.8 * 9.81

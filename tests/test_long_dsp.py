@@ -33,14 +33,13 @@ def test_long_dsp_walks_then_stands_without_falling():
     assert _standing_still(res) < 0.05
 
 
-# Pilot seeds of long-dsp the robot does not survive yet (docs/reference.md, "Long DSP"):
-# the held DSP's CoP is kept inside the feet's support polygon and the footholds keep the
-# DCM near the landed foot (defaults since the eleventh session; seeds 3, 4, 5 pass since),
-# and since the pilot previews the target (pilot.preview_s) and the robot does not
-# overstep its capture point (foothold.max_overstep) seeds 2 and 6 pass too; in seed 1
-# the robot's DCM is already outside the polygon when the pilot lingers. (The
-# controller's `blend.landing = "contact"` option walks seed 1 too: docs/controller.md.)
-LONG_DSP_FALLS = {1}
+# Pilot seeds of long-dsp the robot does not survive (docs/reference.md, "Long DSP"): none
+# since the twelfth session. The held DSP's CoP is kept inside the feet's support polygon
+# and the footholds keep the DCM near the landed foot (seeds 3, 4, 5 since the eleventh
+# session), the pilot previews the target and the robot does not overstep its capture
+# point (2 and 6), and a landed leg loads only on the ground (`blend.landing = "contact"`,
+# docs/controller.md, "Landing": 1, a fall from the fifth to the eleventh session).
+LONG_DSP_FALLS: set[int] = set()
 
 
 @pytest.mark.parametrize(

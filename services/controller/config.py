@@ -118,18 +118,22 @@ class BlendConfig:
 
     width: float = 0.015  # s, time constant of the sigmoid
     duration: float = 0.06  # s, total blend window (centred sigmoid over this time)
-    # "timed": a landed leg loads over `duration` from its touchdown, whatever the ground
-    # says. "contact": its load grows only while its foot is measured touching (over
-    # landing_force), and until then the leg holds its foot where it touched down
-    # (world frame, pressed in by landing_press) instead of pushing on a ground it
-    # bounced off (docs/controller.md, "Landing"); after `landing_timeout` it loads anyway.
-    # An option: long-dsp 11 of 12 drawn pilots with it (7 without), but the reference's
-    # scripted closed loop falls with it at 2.96 s (docs/results.md, "Long DSP, eleventh").
-    landing: Literal["timed", "contact"] = "timed"
+    # "contact" (default): a landed leg's load grows only while its foot is measured
+    # touching (over landing_force), and until then the leg holds its foot where it touched
+    # down (world frame, through the IK) instead of pushing on a ground it bounced off;
+    # after `landing_timeout` it loads anyway. "timed": it loads over `duration` from its
+    # touchdown, whatever the ground says (docs/controller.md, "Landing").
+    landing: Literal["timed", "contact"] = "contact"
     landing_force: float = 3.0  # N on the foot: touching (the QP's load is not asked yet)
-    landing_press: float = 0.01  # m the held foot's target lies below where it touched down
+    # m the held foot's target lies below where it touched down (1 cm: the reference's
+    # closed-loop test fell for 4 of 7 pilot seeds; 0: none; docs/controller.md, "Landing")
+    landing_press: float = 0.0
     landing_sink_speed: float = 0.3  # m/s the held target sinks on ticks the foot is off
     landing_timeout: float = 0.2  # s
+    # a landed foot at most this high above where it touched down counts as touching
+    # whatever its force (a foot resting on the ground at 0-3 N loads on time; a bounced
+    # one waits): 0 = at or below its touchdown height (docs/controller.md, "Landing")
+    landing_lift: float = 0.0  # m
 
 
 @dataclass

@@ -157,6 +157,7 @@ class ControllerCore:
         self._landing = cfg.blend.landing == "contact"
         self._loaded_s = [math.inf, math.inf]
         self._land_pos = [np.zeros(3), np.zeros(3)]
+        self._land_z = [0.0, 0.0]  # foot height at touchdown, before the press
         self._sunk = [0.0, 0.0]  # how far its target has sunk below that while off the ground
         self._touching = [True, True]
         self._leg_js = [slice(0, 5), slice(5, 10)]
@@ -404,6 +405,7 @@ class ControllerCore:
                 self._sunk[leg] = 0.0
                 pos = self._land_pos[leg]
                 pos[:] = self.kin.foot_pos[leg]
+                self._land_z[leg] = float(pos[2])
                 pos[2] -= self.cfg.blend.landing_press
             elif kind == "step_start":
                 self._loaded_s[payload["swing"]] = math.inf
@@ -411,7 +413,9 @@ class ControllerCore:
         for leg in (LEFT, RIGHT):
             if sm.leg_mode[leg] == SWING or self._loaded_s[leg] >= bl.duration:
                 continue
-            touching = foot_force[leg] > bl.landing_force
+            touching = foot_force[leg] > bl.landing_force or (
+                float(self.kin.foot_pos[leg, 2]) - self._land_z[leg] <= bl.landing_lift
+            )
             self._touching[leg] = touching
             if touching or t - sm.leg_changed[leg] >= bl.landing_timeout:  # then loads anyway
                 self._loaded_s[leg] += self.dt
