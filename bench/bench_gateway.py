@@ -20,7 +20,8 @@ from bench import Row, row, time_us
 from common.config import ZenohConfig, load
 from common.hmi_wire import Codec
 from common.messages import HapticCommand, HumanState, RobotState
-from common.node import Subscription, declare_publisher, open_router, open_session
+from common.runtime.client import Subscription, declare_publisher
+from common.runtime.session import open_router, open_session
 from services.hmi_gateway.config import CodecConfig, HmiGatewayConfig, UdpConfig
 from services.hmi_gateway.core import GatewayCore
 from services.hmi_gateway.node import HmiGatewayNode

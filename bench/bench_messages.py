@@ -17,7 +17,9 @@ import numpy as np
 from bench import Row, row, time_us
 from common.config import ServiceConfig, ZenohConfig
 from common.messages import RobotState
-from common.node import LivelinessWatch, Node, open_router
+from common.runtime.client import LivelinessWatch
+from common.runtime.node import Node
+from common.runtime.session import open_router
 from deploy.compose import load_compose
 from deploy.launcher import stack_priority
 
@@ -133,7 +135,7 @@ def _raw_hop(env: dict, lowlatency: bool) -> Row:
     import zenoh
 
     from bench.raw_echo import RAW_QOS
-    from common.node import zenoh_config
+    from common.runtime.session import zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     router = open_router([endpoint], lowlatency=lowlatency)

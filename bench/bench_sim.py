@@ -78,7 +78,8 @@ def _node_rows(n: int) -> list[Row]:
 
     from common.config import ZenohConfig
     from common.keys import Keys
-    from common.node import Subscription, declare_publisher, open_router, open_session
+    from common.runtime.client import Subscription, declare_publisher
+    from common.runtime.session import open_router, open_session
     from services.sim.config import SimConfig
     from services.sim.node import SimNode
 

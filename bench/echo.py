@@ -14,7 +14,8 @@ import time
 
 from common.config import ServiceConfig
 from common.messages import RobotState
-from common.node import LivelinessWatch, Node
+from common.runtime.client import LivelinessWatch
+from common.runtime.node import Node
 
 PAUSE_S = 2e-4  # between pings: each ping meets sleeping peers, as a 1 kHz tick does
 

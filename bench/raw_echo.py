@@ -7,7 +7,7 @@ import sys
 import zenoh
 
 from common.config import ZenohConfig
-from common.node import zenoh_config
+from common.runtime.session import zenoh_config
 
 # The lockstep control QoS: a dropped sample would leave both ends waiting forever.
 RAW_QOS = {

@@ -34,7 +34,7 @@ LOOP_JOIN_S = 1.5  # s a stopped node's loop gets to return before the process l
 class Member:
     """One service of a process: its node class, its config class, its arguments."""
 
-    node_cls: Any  # a common.node.Node subclass
+    node_cls: Any  # a common.runtime.node.Node subclass
     cfg_cls: type[ServiceConfig]
     argv: list[str]
 
@@ -46,7 +46,8 @@ class Member:
 def run_process(members: Sequence[Member]) -> int:
     """Parse and validate every member's config, set the process up, run the nodes until
     one loop ends or a signal comes, then stop them all. Returns the exit code."""
-    from common.node import load_service_config, open_session, service_argparser
+    from common.runtime.service import load_service_config, service_argparser
+    from common.runtime.session import open_session
 
     name = "+".join(m.service for m in members)
     parsed = [service_argparser(m.service).parse_args(m.argv) for m in members]

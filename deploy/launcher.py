@@ -542,8 +542,9 @@ def run_stack(
     """
     from common.config import ServiceConfig
     from common.messages import Event, Health, RobotState
-    from common.node import LivelinessWatch, Node, control
     from common.process import rt_scheduling
+    from common.runtime.client import LivelinessWatch, control
+    from common.runtime.node import Node
 
     router_port = free_port()
     hmi_port = free_port(socket.SOCK_DGRAM)
@@ -894,7 +895,8 @@ def up_main(args: argparse.Namespace) -> int:
                 f"{stack.procs['router'].log_path}:\n{stack.log_tail('router')}"
             )
         from common.keys import Keys
-        from common.node import LivelinessWatch, open_session
+        from common.runtime.client import LivelinessWatch
+        from common.runtime.session import open_session
 
         scheme = args.router.split("/", 1)[0]
         session = open_session(security.operator_zenoh([f"{scheme}/{host}:{port}"], certs))
@@ -990,7 +992,8 @@ def standing_stack(
     token is there; stops the stack in order on exit."""
     from common.config import ZenohConfig
     from common.keys import Keys
-    from common.node import LivelinessWatch, open_session
+    from common.runtime.client import LivelinessWatch
+    from common.runtime.session import open_session
 
     port = free_port()
     router = f"tcp/127.0.0.1:{port}"

@@ -25,8 +25,8 @@ from common.config import ServiceConfig, ZenohConfig
 from common.foxglove_view import FoxgloveView
 from common.keys import Keys
 from common.messages import DecodeError, decode_any
-from common.node import open_session
 from common.robot import load_robot
+from common.runtime.session import open_session
 
 DEFAULT_PORT = 8765
 MODEL_EVERY_S = 1.0

@@ -29,8 +29,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run(args: argparse.Namespace) -> int:
     """Listen until SIGTERM or SIGINT; exit 0 then (1: cannot listen, 2: config error)."""
     from common.config import ConfigError, ServiceConfig, load
-    from common.node import open_router
     from common.process import stop_with_parent
+    from common.runtime.session import open_router
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

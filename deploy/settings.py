@@ -12,7 +12,7 @@ takes the tables every service has (those of common.config.ServiceConfig: ``timi
 service: it takes only ``--listen`` (and TELE_ZENOH__LOWLATENCY from the environment).
 
 Before anything starts, the launcher builds every service's config with the one loader
-(common.config.load, through common.node.load_service_config) from the exact command
+(common.config.load, through common.runtime.service.load_service_config) from the exact command
 line and environment that service will get: an unknown service, an unknown key or a bad
 value fails there, in one line naming the key and what is allowed.
 """
@@ -171,7 +171,7 @@ def service_env(spec: ServiceSpec, base: Mapping[str, str] | None = None) -> dic
 
 def resolve(spec: ServiceSpec, env: Mapping[str, str] | None = None) -> Any:
     """The config ``spec``'s process will build: its arguments and environment, one loader."""
-    from common.node import load_service_config, service_argparser
+    from common.runtime.service import load_service_config, service_argparser
 
     if spec.name not in SERVICE_CONFIGS:
         raise SettingsError(f"{spec.name} is not a service with a config")

@@ -13,7 +13,7 @@ from common.keys import Keys
 
 
 def _session(router: str, certs: str | None = None):
-    from common.node import open_session
+    from common.runtime.session import open_session
     from deploy.security import operator_zenoh
 
     return open_session(operator_zenoh([router], certs))
@@ -36,7 +36,7 @@ def add_status_arguments(p: argparse.ArgumentParser) -> None:
 
 def status_main(args: argparse.Namespace) -> int:
     from common.messages import Health
-    from common.node import LivelinessWatch, Subscription
+    from common.runtime.client import LivelinessWatch, Subscription
 
     keys = Keys(args.robot)
     with _session(args.router, getattr(args, "certs", None)) as session:
@@ -95,7 +95,7 @@ def ctl_request(router: str, robot: str, service: str, op: str, timeout: float =
                 certs: str | None = None, **kwargs: object) -> dict:  # fmt: skip
     """One `telelocomotion ctl` call: a fresh session (as ``operator`` with ``certs``), the
     route waited for, the reply."""
-    from common.node import control
+    from common.runtime.client import control
 
     with _session(router, certs) as session:
         return control(session, Keys(robot), service, op, timeout=timeout, **kwargs)
@@ -142,7 +142,7 @@ def estop_main(args: argparse.Namespace) -> int:
     the pilot (a person) goes on (docs/architecture.md, "E-stop"). No reply to wait for;
     clear with each service's `ctl SERVICE clear_estop` (`reset` on the controller)."""
     from common.messages import Event
-    from common.node import declare_publisher
+    from common.runtime.client import declare_publisher
 
     keys = Keys(args.robot)
     with _session(args.router, getattr(args, "certs", None)) as session:
@@ -167,7 +167,7 @@ def add_health_arguments(p: argparse.ArgumentParser) -> None:
 
 def health_main(args: argparse.Namespace) -> int:
     """Exit 0 if the service's liveliness token is alive (a container HEALTHCHECK)."""
-    from common.node import alive_services
+    from common.runtime.client import alive_services
 
     keys = Keys(args.robot)
     end = time.monotonic() + args.timeout

@@ -21,7 +21,7 @@ def free_port(kind: int = socket.SOCK_STREAM) -> int:
 @pytest.fixture
 def router_endpoint() -> Iterator[str]:
     """A Zenoh router in this process; yields its endpoint (tcp/127.0.0.1:PORT)."""
-    from common.node import open_router
+    from common.runtime.session import open_router
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = open_router([endpoint])

@@ -7,7 +7,7 @@ import threading
 
 from common.config import ServiceConfig
 from common.messages import Event
-from common.node import Node
+from common.runtime.node import Node
 
 
 class EchoNode(Node):

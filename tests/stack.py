@@ -14,7 +14,8 @@ from typing import Any
 
 from common.config import ZenohConfig, load
 from common.messages import Event, RobotState
-from common.node import LivelinessWatch, Node, Subscription
+from common.runtime.client import LivelinessWatch, Subscription
+from common.runtime.node import Node
 
 
 def _cfg(cls: type, endpoint: str, mode: str, overrides: Sequence[str]) -> Any:

@@ -23,7 +23,7 @@ import jsonschema
 import pytest
 import yaml
 
-from common.node import Node
+from common.runtime.node import Node
 from deploy.compose import COMPOSE_FILE, interpolate
 
 ROOT = Path(__file__).resolve().parents[1]

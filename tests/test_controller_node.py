@@ -10,7 +10,8 @@ import pytest
 from common.config import TimingConfig
 from common.keys import Keys
 from common.messages import ControlMode, MotorCommand
-from common.node import control, open_session
+from common.runtime.client import control
+from common.runtime.session import open_session
 from services.controller.config import ControllerConfig, NodeSettings
 from services.controller.node import ControllerNode
 from services.controller.scripted_node import ScriptedRefConfig, ScriptedReferenceNode

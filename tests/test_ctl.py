@@ -16,7 +16,8 @@ import pytest
 
 from common.config import TimingConfig
 from common.keys import Keys
-from common.node import control, open_session
+from common.runtime.client import control
+from common.runtime.session import open_session
 from deploy.launcher import standing_stack
 from deploy.status import ctl_request
 from services.controller.config import ControllerConfig

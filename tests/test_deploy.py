@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from common.config import ServiceConfig
-from common.node import load_service_config, service_argparser
+from common.runtime.service import load_service_config, service_argparser
 from deploy.compose import ComposeError, interpolate, load_compose
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -159,7 +159,8 @@ def test_killing_the_controller_mid_walk_is_safe(tmp_path) -> None:
 _STARTER = """
 import sys, time
 from common.config import ServiceConfig, ZenohConfig
-from common.node import LivelinessWatch, Node, control
+from common.runtime.client import LivelinessWatch, control
+from common.runtime.node import Node
 node = Node("starter", ServiceConfig(zenoh=ZenohConfig(connect=[sys.argv[1]],
                                                        listen=["tcp/10.213.77.2:0"])))
 watch = LivelinessWatch(node.session, node.keys)

@@ -15,7 +15,8 @@ import pytest
 from common.config import TimingConfig
 from common.keys import Keys
 from common.messages import Event, HapticCommand
-from common.node import Subscription, control, open_session
+from common.runtime.client import Subscription, control
+from common.runtime.session import open_session
 from deploy.status import ESTOP_REPEATS, estop_main
 from services.controller.config import ControllerConfig
 from services.controller.node import ControllerNode

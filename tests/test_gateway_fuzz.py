@@ -22,7 +22,8 @@ from hypothesis import strategies as st
 from common import hmi_wire as w
 from common.config import load
 from common.messages import HumanState
-from common.node import Subscription, open_session
+from common.runtime.client import Subscription
+from common.runtime.session import open_session
 from services.hmi_gateway.config import CodecConfig, HmiGatewayConfig, LinkConfig, UdpConfig
 from services.hmi_gateway.core import GatewayCore
 from services.hmi_gateway.node import HmiGatewayNode

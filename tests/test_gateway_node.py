@@ -12,7 +12,8 @@ import pytest
 
 from common import hmi_wire as w
 from common.messages import Event, HapticCommand, HapticFlags, HumanState, RobotState
-from common.node import Subscription, control, declare_publisher, open_session
+from common.runtime.client import Subscription, control, declare_publisher
+from common.runtime.session import open_session
 from services.hmi_gateway.config import HmiGatewayConfig, UdpConfig
 from services.hmi_gateway.node import HmiGatewayNode
 from tests.vectors import state_sample

@@ -14,7 +14,8 @@ import pytest
 
 from common.keys import Keys
 from common.messages import HumanState
-from common.node import Subscription, open_session
+from common.runtime.client import Subscription
+from common.runtime.session import open_session
 from tests.conftest import free_port
 
 ROOT = Path(__file__).parent.parent

@@ -19,8 +19,9 @@ from websockets.sync.client import connect
 
 from common.keys import Keys
 from common.messages import RobotState
-from common.node import declare_publisher, open_session
 from common.robot import load_robot
+from common.runtime.client import declare_publisher
+from common.runtime.session import open_session
 from tests.conftest import free_port
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -26,15 +26,10 @@ from common.messages import (
     Message,
     RobotState,
 )
-from common.node import (
-    LivelinessWatch,
-    LockstepTimeout,
-    Node,
-    Pacer,
-    Subscription,
-    alive_services,
-    control,
-)
+from common.runtime.client import LivelinessWatch, Subscription, alive_services, control
+from common.runtime.inputs import LockstepTimeout
+from common.runtime.node import Node
+from common.runtime.pacing import Pacer
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -402,7 +397,7 @@ def test_one_thread_zenoh_runtime(tmp_path) -> None:
     script = (
         "import pathlib\n"
         "from common.config import ZenohConfig\n"
-        "from common.node import open_session\n"
+        "from common.runtime.session import open_session\n"
         "import time\n"
         "with open_session(ZenohConfig(connect=[], listen=['tcp/127.0.0.1:0'])):\n"
         "    for _ in range(200):  # the runtime's threads may start after open returns\n"

@@ -11,7 +11,8 @@ import pytest
 
 from common.config import RecordConfig
 from common.messages import Event, HapticCommand, HumanState, RobotState
-from common.node import Subscription, declare_publisher, open_session
+from common.runtime.client import Subscription, declare_publisher
+from common.runtime.session import open_session
 from services.hmi_gateway.config import CodecConfig, HmiGatewayConfig, UdpConfig
 from services.hmi_gateway.node import HmiGatewayNode
 from services.pilot.config import PilotCodecConfig, PilotConfig, PilotRunConfig, PilotUdpConfig

@@ -15,7 +15,9 @@ import pytest
 from common.config import ServiceConfig
 from common.local_bus import LocalBus, key_matches
 from common.messages import MotorCommand
-from common.node import Node, Subscription, open_session
+from common.runtime.client import Subscription
+from common.runtime.node import Node
+from common.runtime.session import open_session
 from deploy.launcher import compose_env, plan_stack
 from deploy.placement import PlacementError, place
 from deploy.settings import SettingsError

@@ -18,8 +18,9 @@ from pathlib import Path
 import pytest
 
 from common.config import ServiceConfig, ZenohConfig
-from common.node import Node, alive_services, control
 from common.recording import load_by_kind
+from common.runtime.client import alive_services, control
+from common.runtime.node import Node
 from deploy.compose import load_compose
 from deploy.launcher import DEFAULT_PLACEMENT, Stack, free_port, wait_tcp
 from deploy.placement import members_of, place

@@ -14,8 +14,9 @@ import numpy as np
 
 from common.config import RecordConfig, ServiceConfig
 from common.messages import BY_KIND, Event, RobotState
-from common.node import LivelinessWatch, Node, declare_publisher
 from common.recording import load_by_kind, read_records
+from common.runtime.client import LivelinessWatch, declare_publisher
+from common.runtime.node import Node
 from services.recorder.config import RecorderConfig, RecorderTable
 from services.recorder.node import RecorderNode
 from tests.conftest import wait_until

@@ -9,7 +9,8 @@ import pytest
 
 from common.config import ServiceConfig
 from common.messages import Event, HapticCommand, Reference, ReferenceFlags, RobotState
-from common.node import Node, alive_services, control
+from common.runtime.client import alive_services, control
+from common.runtime.node import Node
 from services.reference.config import ReferenceConfig
 from services.reference.node import ReferenceNode
 from tests.reference_helpers import walking_config, walking_core

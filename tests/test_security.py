@@ -24,14 +24,8 @@ from cryptography.x509.oid import NameOID
 
 from common.config import ConfigError, ZenohConfig
 from common.keys import Keys
-from common.node import (
-    Subscription,
-    alive_services,
-    control,
-    open_router,
-    open_session,
-    zenoh_config,
-)
+from common.runtime.client import Subscription, alive_services, control
+from common.runtime.session import open_router, open_session, zenoh_config
 from deploy.certs import CertsError, identities, make_certs
 from deploy.security import SECURE_CONFIG, operator_zenoh
 from tests.conftest import free_port, wait_until

@@ -15,8 +15,9 @@ import numpy as np
 from common.config import TimingConfig
 from common.keys import Keys
 from common.messages import Event, Health, MotorCommand, RobotState
-from common.node import Subscription, control, declare_publisher, open_session
 from common.robot import joint_to_motor_torque, load_robot
+from common.runtime.client import Subscription, control, declare_publisher
+from common.runtime.session import open_session
 from services.sim.config import SimConfig, SimSettings
 from services.sim.node import SimNode
 

@@ -16,7 +16,8 @@ import time
 from typing import Any
 
 from common.messages import Reference, RobotState
-from common.node import LockstepTimeout, Node
+from common.runtime.inputs import LockstepTimeout
+from common.runtime.node import Node
 from services.controller.config import ControllerConfig
 from services.controller.core import ControllerCore
 

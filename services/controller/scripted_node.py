@@ -14,7 +14,9 @@ from typing import Any
 
 from common.config import ServiceConfig
 from common.messages import RobotState
-from common.node import LockstepTimeout, Node, Pacer
+from common.runtime.inputs import LockstepTimeout
+from common.runtime.node import Node
+from common.runtime.pacing import Pacer
 from services.controller.scripted import ScriptedConfig, ScriptedReference
 
 

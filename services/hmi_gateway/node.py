@@ -14,7 +14,8 @@ import socket
 import time
 
 from common.messages import Event, HapticCommand, HumanState, RobotState
-from common.node import LockstepTimeout, Node
+from common.runtime.inputs import LockstepTimeout
+from common.runtime.node import Node
 from services.hmi_gateway.config import HmiGatewayConfig
 from services.hmi_gateway.core import GatewayCore
 

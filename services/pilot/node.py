@@ -16,7 +16,9 @@ import numpy as np
 
 from common.hmi_wire import Codec, WireError
 from common.messages import RobotState
-from common.node import LockstepTimeout, Node, Pacer
+from common.runtime.inputs import LockstepTimeout
+from common.runtime.node import Node
+from common.runtime.pacing import Pacer
 from services.pilot.config import PilotConfig
 from services.pilot.core import PilotCore, PilotOutput, lean_mapping
 from services.pilot.human import HumanParams

@@ -1,7 +1,7 @@
 """Recorder node: writes the session to an MCAP file.
 
 It subscribes to events, health and the publishers' recording copies of the 1 kHz streams
-(tele/{robot}/rec/**, see common/node.py) and hands each payload to a SessionWriter
+(tele/{robot}/rec/**, see common/runtime/publish.py) and hands each payload to a SessionWriter
 (services/recorder/writer.py): the message on its original topic, plus what Foxglove shows
 of it, the robot's MJCF as attachments and the run's record as metadata.
 """
@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 
 from common.messages import DecodeError
-from common.node import Node, Subscription
+from common.runtime.client import Subscription
+from common.runtime.node import Node
 from services.recorder.config import RecorderConfig
 from services.recorder.core import subscriptions
 from services.recorder.writer import SessionWriter

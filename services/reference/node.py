@@ -37,7 +37,9 @@ from typing import Any
 import numpy as np
 
 from common.messages import HapticFlags, HumanState, RobotState
-from common.node import LockstepTimeout, Node, Pacer
+from common.runtime.inputs import LockstepTimeout
+from common.runtime.node import Node
+from common.runtime.pacing import Pacer
 
 from .config import ReferenceConfig
 from .core import ReferenceCore, ReferenceOutput

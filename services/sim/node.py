@@ -25,7 +25,9 @@ import time
 from typing import Any
 
 from common.messages import MotorCommand
-from common.node import LockstepTimeout, Node, Pacer
+from common.runtime.inputs import LockstepTimeout
+from common.runtime.node import Node
+from common.runtime.pacing import Pacer
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
 
