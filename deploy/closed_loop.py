@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from common.config import load
+from common.dataflow import delay
 from common.messages import Phase
 from services.controller.config import ControllerConfig
 from services.controller.core import ControllerCore
@@ -40,6 +41,14 @@ from services.sim.core import SimCore
 CRIO_ADDR = ("127.0.0.1", 50000)  # the address the gateway's default allow list accepts
 # the services of the loop, by the names of `telelocomotion service` (keys of `overrides`)
 SERVICES = ("pilot", "hmi_gateway", "reference", "controller", "sim")
+# The stack's lockstep delays (common/dataflow.py), which this loop repeats.
+VIEW_DELAY = delay("robot_view")
+ROBOT_DELAY = delay("robot_state_to_reference")
+REFERENCE_DELAY = delay("reference")
+# These edges pass their message within the tick here (no history is kept for them).
+_SAME_TICK = ("human_state", "haptic", "robot_state", "motor_command")
+if any(delay(name) for name in _SAME_TICK):
+    raise RuntimeError(f"deploy/closed_loop.py runs {', '.join(_SAME_TICK)} within one tick")
 
 
 @dataclass
@@ -144,15 +153,16 @@ def run_scenario(
     trace = Trace()
     events: list[dict[str, Any]] = []
     states: list = []
+    refs: list = []  # Reference(k) of every tick (None: standby)
     force = np.zeros(2)  # the reply to the previous packet
-    ref_prev = None
     done_t: float | None = None
     x0 = float(sim.state().com_pos[0])
     for k in range(n_ticks):
         robot = sim.state()
         states.append(robot)
         # -- human side: pilot -> wire -> gateway -> reference -> gateway reply -----------
-        seen = states[(k - 2) - (k - 2) % every] if k >= 2 else None
+        j = k - VIEW_DELAY
+        seen = states[j - j % every] if j >= 0 else None
         if seen is None:
             out = pilot.step(k, force, None, None)
         else:
@@ -163,20 +173,23 @@ def run_scenario(
         assert human is not None, (
             f"tick {k}: the gateway rejected the pilot's packet: {verdict.reason}"
         )
-        robot_prev = states[k - 1] if k >= 1 else None
+        j = k - ROBOT_DELAY
+        robot_prev = states[j] if j >= 0 else None
         if k == engage_tick:  # the operator's engage (the launcher's: before tick 0)
             ref.engage()
         ro = ref.step(human, robot_prev, k, k * dt)
         _events(events, "reference", k, ro.events)
         gateway.set_command(ro.haptic, ro.haptic.tick * dt)
-        if robot_prev is not None:
-            gateway.set_robot_time((k - 1 - (k - 1) % every) * dt)
+        if robot_prev is not None:  # its copy of the robot: the newest recorded at or before j
+            gateway.set_robot_time((j - j % every) * dt)
         force = codec.decode_haptic(gateway.reply(k * dt, human)).force.copy()
         # -- robot side: controller answers RobotState(k) with Reference(k-1) ------------
-        cmd, status, ctl_events = ctl.step(robot, ref_prev, k)
+        refs.append(ro.reference)
+        j = k - REFERENCE_DELAY
+        ref_used = refs[j] if j >= 0 else None
+        cmd, status, ctl_events = ctl.step(robot, ref_used, k)
         _events(events, "controller", k, ctl_events)
-        _record(trace, k * dt, robot, ref_prev, status, ctl, out.sample, force)
-        ref_prev = ro.reference
+        _record(trace, k * dt, robot, ref_used, status, ctl, out.sample, force)
         sim.step(cmd)
         if pilot.done and done_t is None:
             done_t = k * dt

@@ -8,5 +8,5 @@
 - ``service``: the command line and config of a service process;
 - ``client``: what tools outside a Node use (control requests, liveliness, subscriptions).
 
-Only this package (and the launcher) imports ``zenoh``.
+Of the services' code, only this package imports ``zenoh``.
 """

@@ -15,11 +15,16 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from common.dataflow import delay
 from common.messages import Reference, RobotState
 from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
 from services.controller.config import ControllerConfig
 from services.controller.core import ControllerCore
+
+# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
+STATE_DELAY = delay("robot_state")
+REFERENCE_DELAY = delay("reference")
 
 
 class ControllerNode(Node):
@@ -51,7 +56,7 @@ class ControllerNode(Node):
         while not self.stopping.is_set():
             self.process_control()
             try:
-                state = self.state_in.wait_for(tick)
+                state = self.state_in.wait_for(tick - STATE_DELAY)
             except LockstepTimeout:
                 if self.stopping.is_set():
                     return
@@ -67,12 +72,13 @@ class ControllerNode(Node):
             tick += 1
 
     def _reference_lockstep(self, tick: int) -> Reference | None:
-        if tick <= 0:
+        want = tick - REFERENCE_DELAY
+        if want < 0:
             return None
         if self.cfg.node.reference_input == "latest":
             return self.ref_in.latest
         try:
-            ref = self.ref_in.wait_for(tick - 1, timeout=self.cfg.node.reference_timeout_s)
+            ref = self.ref_in.wait_for(want, timeout=self.cfg.node.reference_timeout_s)
         except LockstepTimeout:
             if self.stopping.is_set():
                 return self._ref

@@ -13,11 +13,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from common.config import ServiceConfig
+from common.dataflow import delay
 from common.messages import RobotState
 from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
 from common.runtime.pacing import Pacer
 from services.controller.scripted import ScriptedConfig, ScriptedReference
+
+# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
+ROBOT_DELAY = delay("robot_state_to_reference")
 
 
 @dataclass
@@ -80,7 +84,8 @@ class ScriptedReferenceNode(Node):
             while not self.stopping.is_set():
                 self.process_control()
                 try:
-                    prev = self.state_in.wait_for(tick - 1) if tick > 1 else first
+                    want = tick - ROBOT_DELAY
+                    prev = self.state_in.wait_for(want) if want > 0 else first
                 except LockstepTimeout:
                     continue
                 self._publish(tick, prev)

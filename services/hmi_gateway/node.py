@@ -13,11 +13,15 @@ import math
 import socket
 import time
 
+from common.dataflow import delay
 from common.messages import Event, HapticCommand, HumanState, RobotState
 from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
 from services.hmi_gateway.config import HmiGatewayConfig
 from services.hmi_gateway.core import GatewayCore
+
+# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
+HAPTIC_DELAY = delay("haptic")
 
 log = logging.getLogger("telelocomotion.hmi_gateway")
 _MAX_DATAGRAM = 2048  # larger than any valid packet; a longer one is truncated -> "size"
@@ -180,7 +184,7 @@ class HmiGatewayNode(Node):
         if self.lockstep:
             if not self.core.fault and not self.core.shutdown:
                 try:
-                    cmd = self.haptic_in.wait_for(tick)
+                    cmd = self.haptic_in.wait_for(tick - HAPTIC_DELAY)
                 except LockstepTimeout:
                     cmd = None
                     if not self.stopping.is_set():

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from common.dataflow import delay
 from common.hmi_wire import Codec, WireError
 from common.messages import RobotState
 from common.runtime.inputs import LockstepTimeout
@@ -24,6 +25,9 @@ from services.pilot.core import PilotCore, PilotOutput, lean_mapping
 from services.pilot.human import HumanParams
 from services.pilot.resolve import resolve
 from services.pilot.scenario import load_scenario
+
+# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
+VIEW_DELAY = delay("robot_view")
 
 
 def human_params(cfg: PilotConfig) -> HumanParams:
@@ -183,8 +187,9 @@ class PilotNode(Node):
             k = self.tick
             t0 = time.perf_counter()
             robot = None
-            if self.feedback and k >= 2:
-                robot = self._robot_view(k - 2)
+            seen = k - VIEW_DELAY
+            if self.feedback and seen >= 0:
+                robot = self._robot_view(seen)
                 if robot is None and self.stopping.is_set():
                     return
             packet = self._step(k, robot)

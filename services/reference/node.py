@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from common.dataflow import delay
 from common.messages import HapticFlags, HumanState, RobotState
 from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
@@ -44,6 +45,10 @@ from common.runtime.pacing import Pacer
 from .config import ReferenceConfig
 from .core import ReferenceCore, ReferenceOutput
 from .engagement import STATE_CODE
+
+# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
+HUMAN_DELAY = delay("human_state")
+ROBOT_DELAY = delay("robot_state_to_reference")
 
 log = logging.getLogger(__name__)
 
@@ -164,17 +169,17 @@ class ReferenceNode(Node):
             self.process_control()
             tick = self.tick
             lost = self.pilot_lost
-            human = None if lost else self._human_lockstep(tick)
+            human = None if lost else self._human_lockstep(tick - HUMAN_DELAY)
             while True:
                 try:
-                    robot = self.robot_in.wait_for(tick - 1)
+                    robot = self.robot_in.wait_for(tick - ROBOT_DELAY)
                     break
                 except LockstepTimeout:
                     if self.stopping.is_set():
                         return
                     self.process_control()  # already a fault; keep waiting for the robot
             if lost:  # after the robot's state: a returning pilot has had time to send
-                human = self._human_lockstep(tick)
+                human = self._human_lockstep(tick - HUMAN_DELAY)
             self.stamp = tick
             self._take_pending(tick)
             t0 = clock()

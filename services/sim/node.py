@@ -24,12 +24,16 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from common.dataflow import delay
 from common.messages import MotorCommand
 from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
 from common.runtime.pacing import Pacer
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
+
+# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
+COMMAND_DELAY = delay("motor_command")
 
 
 class SimNode(Node):
@@ -84,7 +88,7 @@ class SimNode(Node):
             tick = core.tick
             self._publish_state()
             try:
-                cmd = cmd_in.wait_for(tick)
+                cmd = cmd_in.wait_for(tick - COMMAND_DELAY)
             except LockstepTimeout:
                 if self.stopping.is_set():
                     return
@@ -113,7 +117,7 @@ class SimNode(Node):
             self._publish_events()
             # A controller that comes back answers the states it finds queued, a few ticks
             # behind the damping clock: take a recent one and lockstep catches up from it.
-            cmd = self.cmd_in.poll_for(self.core.tick, window=50)
+            cmd = self.cmd_in.poll_for(self.core.tick - COMMAND_DELAY, window=50)
             if cmd is not None:
                 self.event("recovered", tick=self.core.tick, t=self.core.tick * self.core.dt,
                            key=self.keys.motor_command, damped_ticks=damped)  # fmt: skip
