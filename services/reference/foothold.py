@@ -16,9 +16,15 @@ import statistics
 from collections import deque
 
 from common import lip
-from common.messages import LEFT
+from common.messages import LEFT, Phase
 
+from .config import ReferenceConfig
+from .frontal_model import FrontalModel
+from .gait import GaitEstimator
+from .hwr import HumanWalkingReference
+from .inputs import Inputs
 from .phase import D2S, S2D
+from .scaling import Scaling
 
 
 def sagittal_step(
@@ -90,3 +96,89 @@ class DspSpeedRatio:
             if len(self.ratios) == self.ratios.maxlen:
                 self.value = statistics.median(self.ratios)
             self._start = None
+
+
+class FootholdPlanner:
+    """The next swing-foot touchdown (world x, y): planned every SSP tick, held in DSP."""
+
+    def __init__(
+        self,
+        cfg: ReferenceConfig,
+        inputs: Inputs,
+        gait: GaitEstimator,
+        hwr: HumanWalkingReference,
+        scaling: Scaling,
+        model: FrontalModel,
+        width_limits: tuple[float, float],
+    ) -> None:
+        self.cfg, self.inputs, self.gait, self.hwr = cfg, inputs, gait, hwr
+        self.scaling, self.model, self.width_limits = scaling, model, width_limits
+        fc, rm = cfg.foothold, cfg.robot_model
+        self.omega_r = cfg.omega_robot
+        self.max_step = rm.max_step if fc.max_step is None else fc.max_step
+        self.dsp_ratio = DspSpeedRatio(fc.dsp_ratio_window, fc.dsp_ratio_bounds,
+                                       fc.dsp_ratio_min_speed, fc.dsp_ratio_max_s)  # fmt: skip
+        self.reset()
+
+    def reset(self) -> None:
+        # the DSP speed ratio is the robot's, not the walk's: it survives a reset
+        self.foothold = (0.0, 0.0)  # next touchdown (world x, y)
+        self.foothold_set = False
+
+    def step(
+        self, robot_ok: bool, ox: float, oy: float, width_h: float, transition: int, t: float
+    ) -> tuple[float, float]:
+        hwr, sc, fc, inp, g = self.hwr, self.scaling, self.cfg.foothold, self.inputs, self.gait
+        if robot_ok and transition:
+            self.dsp_ratio.observe(transition, inp.r_vel[1], t)
+        if hwr.phase != Phase.SSP and self.foothold_set:
+            return self.foothold
+        stance = hwr.stance
+        remaining = g.t_ssp - hwr.t
+        if fc.width_source == "robot":
+            width_r = self.cfg.robot_model.foot_width
+        else:
+            width_r = sc.length * width_h
+        scaled_next = sc.length * hwr.next_step_dcm()
+        if fc.max_next_dcm is not None:
+            scaled_next = min(scaled_next, fc.max_next_dcm)
+        if fc.max_overstep is not None and robot_ok:
+            # no step past the capture point by more than max_overstep in the direction
+            # the robot moves: line feet have no ankle torque to brake with
+            if inp.r_vel[0] > 0.0:
+                scaled_next = max(scaled_next, -fc.max_overstep)
+            elif inp.r_vel[0] < 0.0:
+                scaled_next = min(scaled_next, fc.max_overstep)
+        fm = self.model
+        if robot_ok:
+            com, vel = inp.r_com, inp.r_vel
+            foot_x, foot_y = inp.r_feet[stance][:2]
+            dx = sagittal_step(
+                com[0] - foot_x, vel[0], remaining, self.omega_r, g.t_dsp, scaled_next,
+                self.max_step,
+            )  # fmt: skip
+            if fm.active and fm.robot_frame:
+                dy = fm.foot_y + fm.step - foot_y  # its plan
+            else:
+                dy = lateral_step(
+                    com[1] - foot_y,
+                    vel[1],
+                    remaining,
+                    stance,
+                    self.omega_r,
+                    g.t_ssp,
+                    g.t_dsp,
+                    width_r,
+                    fc.lateral_gain,
+                    *self.width_limits,
+                    self.dsp_ratio.value if fc.dsp_model == "measured" else 1.0,
+                )
+            self.foothold = (foot_x + dx, foot_y + dy)
+        else:  # no robot state: the scaled HWR's own footstep, scaled pilot width
+            side = -1.0 if stance == LEFT else 1.0
+            y = oy + side * 0.5 * width_r
+            if fm.active and not fm.robot_frame:
+                y = oy + sc.pos(fm.foot_y + fm.step)
+            self.foothold = (ox + sc.pos(hwr.stance_world + hwr.step_length), y)
+        self.foothold_set = hwr.phase == Phase.SSP or self.foothold_set
+        return self.foothold
