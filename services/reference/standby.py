@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common.messages import HapticCommand, HapticFlags, Phase, ReferenceFlags
+from common.messages import HapticFlags, Phase, ReferenceFlags
 
 from .output import ReferenceOutput
 
@@ -29,24 +29,18 @@ class Standby:
         self.target = (float(com_pos[0]), float(com_pos[1]))
 
     def output(self, core: ReferenceCore, tick: int, t: float) -> ReferenceOutput:
-        stale = core.human is None or (t - core.human_t) > core.stale_timeout
+        stale = not core.inputs.pilot_fresh(t, core.stale_timeout)
         stamp = tick * core.dt
-        core.n_out += 1
-        haptic = HapticCommand(
-            seq=core.n_out,
-            tick=tick,
-            t=stamp,
-            limits=core.haptic_limits,
-            flags=HapticFlags.STALE if stale else 0,
-        )
-        if core.robot is None:
+        core.stamps.n_out += 1
+        haptic = core.stamps.haptic(tick, stamp, HapticFlags.STALE if stale else 0)
+        if core.inputs.robot is None:
             # nothing known of the robot: a Reference that says so (lockstep consumers wait
             # for every tick's); the controller stands on its own on it
             flags = ReferenceFlags.STANDSTILL | ReferenceFlags.STANDBY | ReferenceFlags.ROBOT_STALE
             ref = core.reference_from(np.zeros(16), tick, stamp, Phase.DSP, 1.0, flags)
             return ReferenceOutput(ref, haptic)
         if self.target is None:
-            feet = core._r_feet
+            feet = core.inputs.r_feet
             self.target = (0.5 * (feet[0][0] + feet[1][0]), 0.5 * (feet[0][1] + feet[1][1]))
         x, y = self.target
         hwr = core.hwr
