@@ -34,6 +34,7 @@ from common import lip
 from common.messages import Phase, RobotState
 from services.reference.config import ReferenceConfig
 from services.reference.core import ReferenceCore
+from services.reference.modes import TRANSITIONS, Mode, ModeMachine
 from services.reference.output import ReferenceOutput
 from tests.reference_helpers import walking_core
 from tests.test_reference_core import ScriptedPilot
@@ -402,3 +403,22 @@ if __name__ == "__main__":  # regenerate: python -m tests.test_reference_golden 
         for n, v in new[kind].items():
             was = old.get(kind, {}).get(n)
             print(kind, n, v, "" if was in (None, v) else f"(was {was})")
+
+
+def test_the_mode_machine_makes_only_its_listed_transitions(monkeypatch) -> None:
+    """Every mode change of the open-loop runs is one modes.TRANSITIONS lists, and every
+    listed transition but one is taken by them (a standstill that stops being at rest
+    needs the HWR or the frontal model to start moving again with no step)."""
+    seen: set[tuple[Mode, Mode]] = set()
+    go = ModeMachine._go
+
+    def recording(self: ModeMachine, to: Mode) -> None:
+        if to is not self.mode:
+            seen.add((self.mode, to))
+        go(self, to)
+
+    monkeypatch.setattr(ModeMachine, "_go", recording)
+    for run in OPEN_LOOP.values():
+        run()
+    assert seen <= set(TRANSITIONS), seen - set(TRANSITIONS)
+    assert set(TRANSITIONS) - seen == {(Mode.STANDSTILL, Mode.AUTONOMOUS)}
