@@ -308,7 +308,7 @@ def test_a_jump_in_the_pilot_lateral_data_is_blended_out():
         out = core.step(h, None, k, k * 0.001)
         ys.append(out.reference.com_pos[1])
         infos += sum(e[0] == "info" and e[1].get("pilot_jump") for e in out.events)
-    assert infos == 1 and core.pilot_jumps == 1
+    assert infos == 1 and core.lateral.pilot_jumps == 1
     assert np.max(np.abs(np.diff(ys))) < 0.001  # continuous (the raw jump is 83 mm scaled)
     assert ys[-1] == pytest.approx(ys[799] + 0.15 * 0.58 / 1.05, abs=0.02)  # then follows
 
@@ -382,11 +382,11 @@ def test_a_held_dsp_keeps_its_cop_in_the_support_polygon_of_the_robot_feet():
         )  # fmt: skip
         h = pilot.state(k0).replace(tick=k, t=k * 0.001)
         ref = core.step(h, robot, k, k * 0.001).reference
-        if core.hwr.holding and core.hold_cop is not None:
+        if core.hwr.holding and core.lateral.hold_cop is not None:
             held += 1
             # the Reference's LIP CoP is the hold's, inside the feet (the shrunk polygon
             # once the DCM is inside it; the DCM has coasted toward its edge by the hold)
-            assert tuple(ref.cop) == pytest.approx(core.hold_cop, abs=1e-9)
+            assert tuple(ref.cop) == pytest.approx(core.lateral.hold_cop, abs=1e-9)
             assert inside(poly.raw, tuple(ref.cop), eps=1e-9)
             in_margin += inside(poly.shrunk, tuple(ref.cop), eps=1e-9)
     assert held > 2500 and in_margin > held - 200 and core.hwr.phase == Phase.DSP

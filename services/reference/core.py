@@ -30,7 +30,7 @@ from .engagement import DISENGAGING, Engagement
 from .foothold import FootholdPlanner
 from .frontal import FrontalReference
 from .gait import GaitEstimator
-from .hwr import HumanWalkingReference
+from .hwr import HumanWalkingReference, HwrEvent
 from .inputs import Inputs
 from .modes import Mode, ModeMachine
 from .output import ReferenceOutput, Stamps
@@ -133,15 +133,9 @@ class ReferenceCore:
     def autonomous(self) -> bool:
         return self.modes.autonomous
 
-    # what the node's health and the tests read, under the names they have always had
-    human = property(lambda self: self.inputs.human)
-    robot = property(lambda self: self.inputs.robot)
-    t_ssp_est = property(lambda self: self.gait.t_ssp)
-    t_dsp_est = property(lambda self: self.gait.t_dsp)
-    z_cl_est = property(lambda self: self.gait.z_cl)
-    pilot_jumps = property(lambda self: self.lateral.pilot_jumps)
-    nonfinite = property(lambda self: self.stamps.nonfinite)
-    hold_cop = property(lambda self: self.lateral.hold_cop)
+    @property
+    def nonfinite(self) -> int:
+        return self.stamps.nonfinite
 
     def _origin(self) -> tuple[float, float]:
         return self.origin if self.origin is not None else self.default_origin
@@ -282,7 +276,7 @@ class ReferenceCore:
         ):
             hwr.hold_after = hwr.t  # held from this tick on
 
-    def _algorithm1(self, transition: int, stance: int):
+    def _algorithm1(self, transition: int, stance: int) -> HwrEvent | None:
         """The HWR's tick (Algorithm 1) on the pilot's lean, ramped in after a standstill."""
         x_h = 0.0 if self.modes.autonomous or self.inputs.human is None else self.inputs.h_com[0]
         if self.ramp_left > 0.0:  # back from a standstill: the lean ramps in, no 2-step sprint
@@ -344,7 +338,7 @@ class ReferenceCore:
     def _at_rest(self) -> bool:
         return self.standstill.at_rest()
 
-    def _standing_point(self, com) -> tuple[float, float]:
+    def _standing_point(self, com: np.ndarray) -> tuple[float, float]:
         """Where the robot is held standing once it has come to rest: where it stands (its
         CoM; ``com``, the last Reference's, without a robot state), moved into its feet's
         polygon shrunk by dsp_hold.polygon_margin, toward the polygon's centre. The last
@@ -356,7 +350,19 @@ class ReferenceCore:
         support: SupportPolygon = self.lateral.support_now(self.cfg.dsp_hold.polygon_margin)
         return support.rest(point) if support.ok else point
 
-    def _outputs(self, tick, t, y_h, yd_h, f_h_y, width_h, robot_ok, transition, at_rest):
+    def _outputs(
+        self,
+        tick: int,
+        t: float,
+        y_h: float,
+        yd_h: float,
+        f_h_y: float,
+        width_h: float,
+        robot_ok: bool,
+        transition: int,
+        at_rest: bool,
+    ) -> ReferenceOutput:
+        """Scaling, the bilateral law, the foothold: this tick's Reference and haptics."""
         cfg = self.cfg
         hwr, sc, law, bl = self.hwr, self.scaling, self.law, cfg.bilateral
         ox, oy = self._origin()
