@@ -108,10 +108,7 @@ class ReferenceCore:
         self.footholds.reset()
         self.modes.reset()
         if not keep_inputs:
-            inp = self.inputs
-            inp.human = inp.robot = inp.h_com = inp.h_vel = inp.h_feet = None
-            inp.r_com = inp.r_vel = inp.r_feet = None
-            inp.human_t = inp.robot_t = -math.inf
+            self.inputs.clear()
         self.inputs.robot_ok = False
         self.origin: tuple[float, float] | None = (
             None if cfg.scaling.origin_from_robot else (cfg.scaling.origin_x, cfg.scaling.origin_y)

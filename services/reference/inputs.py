@@ -27,6 +27,13 @@ class Inputs:
     r_feet: list[Vec] | None = None
     robot_ok: bool = False  # the robot's state is fresh this tick (set by the walking tick)
 
+    def clear(self) -> None:
+        """Nothing received yet."""
+        self.human = self.robot = None
+        self.h_com = self.h_vel = self.h_feet = self.r_com = self.r_vel = self.r_feet = None
+        self.human_t = self.robot_t = -math.inf
+        self.robot_ok = False
+
     def take(self, human: HumanState | None, robot: RobotState | None, t: float) -> bool:
         """This tick's messages (None: none arrived); True if a HumanState did."""
         if human is not None:
