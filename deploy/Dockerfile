@@ -1,5 +1,9 @@
 # One image for every service; compose.yaml picks the command (and the healthcheck's service).
-FROM python:3.11-slim
+# BASE: a lab without Docker Hub passes an equivalent local image (Debian bookworm,
+# python 3.11 with `python` and `pip` on PATH): `--build-arg BASE=local/python:3.11-slim`
+# (docs/architecture.md, "Container build, measured", shows how to make one).
+ARG BASE=python:3.11-slim
+FROM ${BASE}
 ENV PYTHONUNBUFFERED=1 OMP_NUM_THREADS=1 MUJOCO_GL=osmesa
 RUN apt-get update && apt-get install -y --no-install-recommends libosmesa6 && rm -rf /var/lib/apt/lists/*
 WORKDIR /app
