@@ -14,6 +14,10 @@ COPY deploy ./deploy
 COPY bench ./bench
 COPY telelocomotion ./telelocomotion
 RUN pip install --no-cache-dir .
+# /app first on sys.path, for the `telelocomotion` script too (a console script puts its
+# bin/ dir there, not the cwd): else the launcher's ROOT is site-packages and `run`
+# writes runs/ under it (PermissionError as user tele), not to /app/runs.
+ENV PYTHONPATH=/app
 # Not root: a service needs no privilege but SCHED_FIFO, which compose grants as a
 # capability (cap_add SYS_NICE, ulimits rtprio). uid 1000 by default, so that the
 # recorder's bind-mounted runs/ folder is the host user's; `--build-arg UID=$(id -u)`.
