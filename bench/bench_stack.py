@@ -77,7 +77,7 @@ def _latencies(mcap: Path) -> list[Row]:
     return rows
 
 
-RTF_RUNS = 3
+RTF_RUNS = 5
 
 
 def _free_port() -> int:
@@ -96,6 +96,17 @@ def _host_speed_ms() -> float:
             acc[i % 1000] = acc.get(i % 1000, 0) + i
         best = min(best, time.perf_counter() - t0)
     return best * 1e3
+
+
+ONE_PROCESS = "one process, no Zenoh"  # deploy/closed_loop.py: every core in one loop
+
+
+def _one_process_rtf(scenario: str) -> float:
+    from deploy.closed_loop import run_scenario
+
+    t0 = time.perf_counter()
+    res = run_scenario(scenario)
+    return float(res.trace.t[-1]) / (time.perf_counter() - t0)
 
 
 def run() -> list[Row]:
@@ -121,23 +132,39 @@ def run() -> list[Row]:
             f"{DEFAULT_PLACEMENT}, secure": (DEFAULT_PLACEMENT, certs, None),
             f"{DEFAULT_PLACEMENT}, live view": (DEFAULT_PLACEMENT, None, _free_port()),
         }
-        by_placement: dict[str, list] = {label: [] for label in arms}
+        by_placement: dict[str, list] = {label: [] for label in [*arms, ONE_PROCESS]}
         for i in range(RTF_RUNS):
             for label, runs in by_placement.items():
-                placement, arm_certs, view = arms[label]
                 host_ms = _host_speed_ms()
+                if label == ONE_PROCESS:
+                    runs.append((_one_process_rtf("step-in-place"), host_ms, None))
+                    continue
+                placement, arm_certs, view = arms[label]
                 out = Path(tmp) / f"lockstep-{label.replace(', ', '-').replace(' ', '-')}{i}"
                 m = _run("step-in-place", "lockstep", out, placement, arm_certs, view)
                 runs.append((m["rtf"], host_ms, m))
+        base = [r for r, _, _ in by_placement[DEFAULT_PLACEMENT]]
+        for label in (f"{DEFAULT_PLACEMENT}, secure", f"{DEFAULT_PLACEMENT}, live view"):
+            # the same round's runs are next to each other in time: compare them pair by pair
+            ratios = [r / b - 1.0 for (r, _, _), b in zip(by_placement[label], base, strict=True)]
+            rows.append({
+                "name": f"RTF change, {label} against {DEFAULT_PLACEMENT}, pair by pair",
+                "p50": 100 * float(np.median(ratios)), "p99": 100 * min(ratios), "unit": "%",
+                "n": len(ratios), "target": "within 10 %" if "secure" in label else "",
+                "note": "median of the pairs; p99 column = the worst pair. Pairs: "
+                + ", ".join(f"{100 * x:+.1f}" for x in ratios),
+            })  # fmt: skip
         for placement, runs in by_placement.items():
             rtfs = [r for r, _, _ in runs]
             rows.append({
-                "name": f"full stack lockstep real-time factor (step-in-place, {placement})",
+                "name": "one-process loop real-time factor (step-in-place, deploy/closed_loop.py)"
+                if placement == ONE_PROCESS
+                else f"full stack lockstep real-time factor (step-in-place, {placement})",
                 "p50": float(np.median(rtfs)), "p99": min(rtfs), "unit": "x", "n": len(rtfs),
                 "target": ">= 1.0",
                 "note": "median of runs; p99 column = the lowest run. Runs (rtf @ host loop "
                 "ms): " + ", ".join(f"{r:.2f} @ {h:.0f}" for r, h, _ in runs)
-                + f"; each {runs[0][2]['sim_time_s']:.1f} s sim",
+                + (f"; each {runs[0][2]['sim_time_s']:.1f} s sim" if runs[0][2] else ""),
             })  # fmt: skip
         runs = by_placement[DEFAULT_PLACEMENT]
         m = sorted(runs, key=lambda r: r[0])[len(runs) // 2][2]  # the median run's metrics
