@@ -21,7 +21,7 @@ from common.runtime.client import LivelinessWatch
 from common.runtime.node import Node
 from common.runtime.session import open_router
 from deploy.compose import load_compose
-from deploy.launcher import stack_priority
+from deploy.stack import stack_priority
 
 ROOT = Path(__file__).resolve().parents[1]
 LOST_AFTER_S = 1.0  # raw hop: a reply later than this counts as lost

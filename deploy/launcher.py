@@ -19,198 +19,45 @@ import os
 import shutil
 import signal
 import socket
-import subprocess
 import sys
 import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from deploy import placement as placement_mod
 from deploy import security
 from deploy import settings as settings_mod
 from deploy.certs import CertsError, make_certs
 from deploy.compose import ServiceSpec, load_compose
+from deploy.run_folder import (
+    RUNS,
+    RunFromError,
+    auto_wall_limit,
+    from_run,
+    git_commit,
+    keep_scenario,
+    new_run_folder,
+    point_latest,
+    scenario_path,
+    write_run_record,
+)
 from deploy.settings import SettingsError
-
-ROOT = Path(__file__).resolve().parents[1]
-RUNS = ROOT / "runs"
-STACK_FILE = RUNS / ".stack.json"
-CLOCK_SOURCES = ("sim", "pilot")
-# Stop order: the human side and the controllers first, the recorder after them so it
-# keeps the last events, the router last.
-DEFAULT_PLACEMENT = "sides"  # docs/architecture.md, "Placements"
-DEFAULT_SCENARIO = "velocity-tracking"
-STOP_WAVES = (
-    (
-        "pilot",
-        "hmi_gateway",
-        "reference",
-        "controller",
-        "sim",
-        "hmi_side",
-        "robot_side",
-        "stack",
-        "viewer",
-    ),
-    ("recorder",),
-    ("router",),
+from deploy.stack import (
+    STOP_WAVES,
+    Stack,
+    StartError,
+    free_port,
+    wait_for_liveliness,
+    wait_tcp,
 )
 
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_tcp(host: str, port: int, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        with contextlib.suppress(OSError), socket.create_connection((host, port), timeout=0.2):
-            return True
-        time.sleep(0.05)
-    return False
-
-
-class StartError(RuntimeError):
-    """The stack did not come up: a service died while starting, or a token never came."""
-
-
-@dataclass
-class Proc:
-    spec: ServiceSpec
-    popen: subprocess.Popen
-    log_path: Path
-    log: IO[bytes]
-    returncode: int | None = None
-    expected_exit: bool = False
-
-
-@dataclass
-class Stack:
-    """Processes of one stack, each in its own session (Ctrl-C reaches only the launcher)."""
-
-    env: Mapping[str, str]
-    log_dir: Path
-    procs: dict[str, Proc] = field(default_factory=dict)
-    # The services stop (SIGTERM) when this process dies, even by SIGKILL; `up` leaves
-    # its stack running on purpose and turns this off.
-    bound_to_launcher: bool = True
-
-    def start(self, spec: ServiceSpec) -> Proc:
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        log_path = self.log_dir / f"{spec.name}.log"
-        log = log_path.open("wb")
-        env = {k: v for k, v in os.environ.items() if not k.startswith("TL_")}
-        env.update(spec.environment)
-        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
-        env.setdefault("PYTHONUNBUFFERED", "1")
-        if self.bound_to_launcher:
-            from common.process import PARENT_PID_ENV
-
-            env[PARENT_PID_ENV] = str(os.getpid())
-        popen = subprocess.Popen(
-            list(spec.argv),
-            cwd=ROOT,
-            env=env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        proc = Proc(spec, popen, log_path, log)
-        self.procs[spec.name] = proc
-        return proc
-
-    def dead(self) -> list[str]:
-        """Services that exited when nobody asked them to."""
-        out = []
-        for name, p in self.procs.items():
-            if p.returncode is None and p.popen.poll() is not None:
-                p.returncode = p.popen.returncode
-                if not p.expected_exit:
-                    out.append(name)
-        return out
-
-    def cpu_seconds(self) -> dict[str, float]:
-        """User + system CPU time of each running process so far (Linux /proc)."""
-        out = {}
-        tick = os.sysconf("SC_CLK_TCK")
-        for name, p in self.procs.items():
-            try:
-                fields = Path(f"/proc/{p.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            out[name] = (int(fields[11]) + int(fields[12])) / tick
-        return out
-
-    def stop(self, grace: float = 5.0) -> dict[str, int]:
-        """SIGTERM in waves; SIGKILL what is still there after ``grace``. Returns exit codes."""
-        names = list(self.procs)
-        waves = [[n for n in wave if n in self.procs] for wave in STOP_WAVES]
-        waves.append([n for n in names if not any(n in w for w in STOP_WAVES)])
-        for wave in waves:
-            running = [self.procs[n] for n in wave if self.procs[n].popen.poll() is None]
-            for p in running:
-                p.expected_exit = True
-                with contextlib.suppress(ProcessLookupError):
-                    p.popen.send_signal(signal.SIGTERM)
-            end = time.monotonic() + grace
-            for p in running:
-                try:
-                    p.popen.wait(max(0.0, end - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    with contextlib.suppress(ProcessLookupError):
-                        os.killpg(p.popen.pid, signal.SIGKILL)
-                    p.popen.wait(2.0)
-        codes = {}
-        for name, p in self.procs.items():
-            p.returncode = p.popen.returncode
-            codes[name] = p.returncode
-            p.log.close()
-        return codes
-
-    def log_tail(self, name: str, lines: int = 15) -> str:
-        p = self.procs[name]
-        p.log.flush()
-        text = p.log_path.read_text(errors="replace").splitlines()
-        return "\n".join(text[-lines:])
-
-
-def wait_for_liveliness(
-    stack: Stack,
-    watch: Any,
-    wanted: set[str],
-    timeout: float,
-    stop: threading.Event | None = None,
-    poll_s: float = 0.05,
-) -> None:
-    """Return once every service in ``wanted`` has its liveliness token (``watch.update()``
-    gives the set alive now). Raises StartError when one of the stack's processes exits
-    first (with its log tail), at ``timeout`` (naming the missing), or when ``stop`` is set.
-    Used by `run` and `up` alike."""
-    end = time.monotonic() + timeout
-    while True:
-        dead = stack.dead()  # first: a token can outlive its process for a moment
-        if dead:
-            name = dead[0]
-            code = stack.procs[name].returncode
-            raise StartError(
-                f"{placement_mod.describe(stack.procs[name].spec)} exited (code {code}) while "
-                "starting; the end of "
-                f"{stack.procs[name].log_path}:\n{stack.log_tail(name)}"
-            )
-        if wanted <= watch.update():
-            return
-        if stop is not None and stop.is_set():
-            raise StartError("interrupted while starting")
-        if time.monotonic() > end:
-            missing = sorted(wanted - watch.alive)
-            raise StartError(f"no liveliness from {missing} within {timeout:.0f} s")
-        time.sleep(poll_s)
+STACK_FILE = RUNS / ".stack.json"
+CLOCK_SOURCES = ("sim", "pilot")
+DEFAULT_PLACEMENT = "sides"  # docs/architecture.md, "Placements"
+DEFAULT_SCENARIO = "velocity-tracking"
 
 
 # ----------------------------------------------------------------------------------------
@@ -269,130 +116,6 @@ def plan_stack(
     if certs is not None:
         placed = security.with_identities(placed, certs)  # a group is its own identity
     return Plan(placed, configs, settings, placement)
-
-
-def new_run_folder(scenario: str, runs: Path = RUNS, now: float | None = None) -> Path:
-    """``runs/<scenario>-<YYYYmmdd-HHMMSS>`` (a suffix -2, -3 ... if that one exists)."""
-    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
-    base = f"{Path(scenario).stem}-{stamp}"
-    out, n = runs / base, 2
-    while out.exists():
-        out, n = runs / f"{base}-{n}", n + 1
-    return out
-
-
-def point_latest(out: Path) -> Path:
-    """Make ``<out's parent>/latest`` a relative symlink to ``out``, replaced atomically."""
-    latest = out.parent / "latest"
-    tmp = out.parent / ".latest.tmp"
-    with contextlib.suppress(FileNotFoundError):
-        tmp.unlink()
-    tmp.symlink_to(out.name, target_is_directory=True)
-    os.replace(tmp, latest)
-    return latest
-
-
-def git_commit(root: Path = ROOT) -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
-
-
-def git_dirty(root: Path = ROOT) -> bool | None:
-    try:
-        out = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=root, capture_output=True, text=True, timeout=10,
-        )  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return bool(out.stdout.strip()) if out.returncode == 0 else None
-
-
-def write_run_record(
-    out: Path,
-    plan: Plan,
-    mode: str,
-    command: Sequence[str] | None = None,
-    **extra: Any,
-) -> None:
-    """``config/<service>.toml`` (each service's resolved config) and ``run.json``."""
-    from common.config import dumps_toml, to_dict
-
-    cfg_dir = out / "config"
-    cfg_dir.mkdir(parents=True, exist_ok=True)
-    for name, cfg in plan.configs.items():
-        (cfg_dir / f"{name}.toml").write_text(
-            dumps_toml(to_dict(cfg), header=f"resolved config of {name} for this run")
-        )
-    record = {
-        "git_commit": git_commit(),
-        "git_dirty": git_dirty(),
-        "mode": mode,
-        **extra,
-        "seeds": {name: cfg.seed for name, cfg in plan.configs.items()},
-        "command": list(sys.argv if command is None else command),
-        "settings": [f"{svc}.{ov}" for svc, ov in plan.settings],
-        "placement": plan.placement,
-        "services": {s.name: list(s.argv) for s in plan.specs},
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-    (out / "run.json").write_text(json.dumps(record, indent=1))
-
-
-def _scenario_file(scenario: str) -> Path:
-    """The scenario's file; ConfigError (naming the known ones) before anything is written."""
-    from services.pilot.scenario import load_scenario
-
-    return Path(load_scenario(scenario).path)
-
-
-def auto_wall_limit(scenario_file: Path) -> float:
-    """``--timeout 0``: a wall-clock limit well past the scenario's end even at a fifth of
-    real time, so a run whose end never arrives fails instead of waiting an hour."""
-    from services.pilot.scenario import TargetTrajectory, load_scenario
-
-    return 120.0 + 5.0 * TargetTrajectory(load_scenario(str(scenario_file))).end_t
-
-
-def _keep_scenario(src: Path, out: Path) -> None:
-    """The scenario file beside the run's record (``run --from`` runs that copy)."""
-    if src.resolve() != (out / "scenario.toml").resolve():
-        (out / "scenario.toml").write_text(src.read_text())
-
-
-class RunFromError(ValueError):
-    """A run folder that cannot be run again."""
-
-
-def from_run(folder: Path) -> dict[str, Any]:
-    """What ``run --from FOLDER`` runs: the scenario file, mode, placement, engage time,
-    settings and whether it was secure, recorded in FOLDER (run.json, scenario.toml);
-    RunFromError names what is missing. The services' defaults are the code's: the same
-    commit reproduces the run."""
-    record_path = folder / "run.json"
-    try:
-        record = json.loads(record_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise RunFromError(f"{record_path}: not a run record ({exc})") from None
-    if record.get("kind") != "run":
-        raise RunFromError(f"{record_path}: kind {record.get('kind')!r}, not a `run` record")
-    scenario = folder / "scenario.toml"
-    if not scenario.is_file():
-        raise RunFromError(f"{scenario}: missing (a run folder from before `run --from`)")
-    return {
-        "scenario": str(scenario.resolve()),
-        "mode": record["mode"],
-        "placement": record.get("placement", "split"),
-        "engage_at_s": record.get("engage_at_s", 0.0),
-        "sets": list(record.get("settings", [])),
-        "git_commit": record.get("git_commit"),
-        "secure": bool(record.get("secure", False)),
-    }
 
 
 def add_set_argument(p: argparse.ArgumentParser, help_text: str) -> None:
@@ -496,18 +219,6 @@ class RunResult:
     started: bool = True  # the clocks started (False: nothing ran, there is nothing to report)
 
 
-def stack_priority(specs: Sequence[ServiceSpec]) -> int:
-    """The recorder's ``timing.rt_priority`` in compose.yaml (0 if it sets none; the last
-    one counts, as in the loader)."""
-    priority = 0
-    for spec in specs:
-        if spec.name == "recorder":
-            for arg in spec.argv:
-                if arg.startswith("timing.rt_priority="):
-                    priority = int(arg.split("=", 1)[1])
-    return priority
-
-
 def run_stack(
     scenario: str,
     mode: str,
@@ -565,12 +276,12 @@ def run_stack(
         }
     )
     plan = plan_stack(env, {"pilot"}, sets, config_file, placement, certs)  # SettingsError
-    scenario_file = _scenario_file(scenario)  # ConfigError: nothing written either
+    scenario_file = scenario_path(scenario)  # ConfigError: nothing written either
     specs = plan.specs
     out.mkdir(parents=True, exist_ok=True)
     write_run_record(out, plan, mode, command, scenario=scenario, kind="run",
                      engage_at_s=engage_at_s, secure=certs is not None)  # fmt: skip
-    _keep_scenario(scenario_file, out)
+    keep_scenario(scenario_file, out)
     if header:
         print(header, flush=True)
     scheduling = rt_scheduling(plan.configs["recorder"].timing.rt_priority, "launcher")

@@ -17,17 +17,10 @@ import pytest
 from common.config import dumps_toml, load, to_dict
 from deploy import settings as st
 from deploy.cli import main as cli_main
-from deploy.launcher import (
-    Plan,
-    Stack,
-    StartError,
-    compose_env,
-    plan_stack,
-    wait_for_liveliness,
-    wait_tcp,
-    write_run_record,
-)
+from deploy.launcher import Plan, compose_env, plan_stack
+from deploy.run_folder import write_run_record
 from deploy.settings import SettingsError
+from deploy.stack import Stack, StartError, wait_for_liveliness, wait_tcp
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {"TL_OUT": "runs/test", "TL_WAIT_FOR_START": "true", "TL_HMI_PORT": "50000"}

@@ -420,7 +420,7 @@ _LAUNCHER = """
 import sys, time
 from pathlib import Path
 from deploy.compose import ServiceSpec
-from deploy.launcher import Stack
+from deploy.stack import Stack
 stack = Stack({}, Path(sys.argv[2]), bound_to_launcher=sys.argv[3] == "1")
 spec = ServiceSpec("echo", (sys.executable, "-m", "tests.node_proc", "--connect", sys.argv[1]))
 print(stack.start(spec).popen.pid, flush=True)

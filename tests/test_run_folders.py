@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from deploy.launcher import new_run_folder, point_latest
+from deploy.run_folder import new_run_folder, point_latest
 from tests.scenarios import short_step_in_place
 
 ROOT = Path(__file__).resolve().parents[1]

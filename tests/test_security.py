@@ -298,7 +298,7 @@ def test_the_secure_stack_steps_in_place_in_lockstep(tmp_path) -> None:
 
 
 def test_run_from_a_secure_run_is_secure_again(tmp_path) -> None:
-    from deploy.launcher import from_run
+    from deploy.run_folder import from_run
 
     record = {"kind": "run", "mode": "lockstep", "secure": True, "engage_at_s": 0.0}
     (tmp_path / "run.json").write_text(json.dumps(record))
