@@ -17,7 +17,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import msgpack
 import zenoh
@@ -31,6 +31,8 @@ from common.runtime.inputs import FifoInput, Input, LatestInput, LockstepInput, 
 from common.runtime.pacing import Counters, TickStats
 from common.runtime.publish import Publisher, QoS
 from common.runtime.session import open_session
+
+I = TypeVar("I", bound=Input)
 
 log = logging.getLogger("telelocomotion.node")
 
@@ -100,40 +102,26 @@ class Node:
         self._publishers.append(pub)
         return pub
 
-    def latest_input(self, key: str, cls: type[M]) -> LatestInput[M]:
-        inp = LatestInput(
-            self.session, key, cls, counters=self.counters, stopping=self.stopping, bus=self.bus
-        )
+    def _declare(self, kind: type[I], key: str, cls: type, **extra: Any) -> I:
+        """An input of this node: its counts go to the node's counters, the stop wakes it."""
+        inp = kind(
+            self.session, key, cls, counters=self.counters, stopping=self.stopping, bus=self.bus,
+            **extra,
+        )  # fmt: skip
         self._inputs.append(inp)
         return inp
+
+    def latest_input(self, key: str, cls: type[M]) -> LatestInput[M]:
+        return self._declare(LatestInput, key, cls)
 
     def fifo_input(self, key: str, cls: type[M], capacity: int = 1024) -> FifoInput[M]:
-        inp = FifoInput(
-            self.session,
-            key,
-            cls,
-            counters=self.counters,
-            stopping=self.stopping,
-            bus=self.bus,
-            capacity=capacity,
-        )
-        self._inputs.append(inp)
-        return inp
+        return self._declare(FifoInput, key, cls, capacity=capacity)
 
     def lockstep_input(self, key: str, cls: type[M], capacity: int = 256) -> LockstepInput[M]:
-        inp = LockstepInput(
-            self.session,
-            key,
-            cls,
-            counters=self.counters,
-            stopping=self.stopping,
-            bus=self.bus,
-            timeout=self.cfg.timing.lockstep_timeout_s,
-            on_timeout=self._lockstep_fault,
-            capacity=capacity,
-        )
-        self._inputs.append(inp)
-        return inp
+        return self._declare(
+            LockstepInput, key, cls, timeout=self.cfg.timing.lockstep_timeout_s,
+            on_timeout=self._lockstep_fault, capacity=capacity,
+        )  # fmt: skip
 
     def _lockstep_fault(self, key: str, tick: int) -> None:
         self.fault("lockstep_timeout", key=key, tick=tick)
