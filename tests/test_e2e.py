@@ -43,11 +43,24 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
-def _max_tick(mcap: Path, kind: str = "RobotState") -> int:
+def _max_tick(mcap: Path, topic: str = "/robot/state") -> int:
+    """The newest tick recorded on ``topic`` so far, from the log times (sim time) alone:
+    a look must be quick, or a fast run ends before the test sees it walk."""
+    from mcap.stream_reader import StreamReader
+
     if not mcap.exists():
         return -1
-    ticks = [r.data["tick"] for r in read_records(mcap) if r.kind == kind]
-    return max(ticks, default=-1)
+    newest, robot = -1, set()
+    with open(mcap, "rb") as fh:
+        records = StreamReader(fh, skip_magic=False, emit_chunks=False).records
+        with contextlib.suppress(Exception):  # a chunk still being written ends the look
+            for rec in records:
+                name = type(rec).__name__
+                if name == "Channel" and rec.topic.endswith(topic):
+                    robot.add(rec.id)
+                elif name == "Message" and rec.channel_id in robot:
+                    newest = max(newest, round(rec.log_time / 1e6))
+    return newest
 
 
 def _kill_tree(proc: subprocess.Popen) -> None:
@@ -241,7 +254,7 @@ def test_two_hosts_over_a_veth_pair(two_hosts, tmp_path) -> None:
         assert starter.returncode == 0, starter.stdout + starter.stderr
         mcap = tmp_path / "session.mcap"
         end = time.monotonic() + 150
-        while _max_tick(mcap, "HumanState") < 1500 or _max_tick(mcap) < 1500:
+        while _max_tick(mcap, "/human/state") < 1500 or _max_tick(mcap) < 1500:
             dead = [n for n, p in procs.items() if p.poll() is not None]
             assert not dead, {n: procs[n].stderr.read().decode()[-2000:] for n in dead}
             assert time.monotonic() < end, "the split stack did not reach tick 1500"

@@ -170,14 +170,14 @@ def test_realtime_scenario_end_is_published_on_a_missed_tick(
 ) -> None:
     """A loaded machine makes the realtime loop skip ticks; the scenario's events of a
     skipped tick still go out (the launcher ends a run on the "done" event)."""
-    import services.pilot.node as pilot_node
+    import common.runtime.ticks as ticks  # the runtime's realtime loop paces the pilot
 
-    class LatePacer(pilot_node.Pacer):
+    class LatePacer(ticks.Pacer):
         def wait(self) -> int:
             super().wait()
             return 6  # every period overran by six: 6 of 7 ticks are caught up, not paced
 
-    monkeypatch.setattr(pilot_node, "Pacer", LatePacer)
+    monkeypatch.setattr(ticks, "Pacer", LatePacer)
     short = tmp_path / "short.toml"
     short.write_text(
         'name = "short"\n[gait]\nstepping = false\n[[segments]]\nspeed = 0.1\nduration_s = 0.2\n'

@@ -71,6 +71,11 @@ class Input(Generic[M]):
             self._bus.register(self)
 
     @property
+    def stopping(self) -> threading.Event:
+        """The node's stop event (set: a wait returns at once)."""
+        return self._stopping
+
+    @property
     def wake_deadline(self) -> float:
         """When the service thread must wake a blocked wait (0: none in progress)."""
         return self._deadline
@@ -305,6 +310,17 @@ class LockstepInput(Input[M]):
             else:
                 self._file(got, tick)
         return found
+
+    def ready(self) -> bool:
+        """Whether a message is here (taken in, kept for ``wait_for``); never blocks."""
+        if self._ahead:
+            return True
+        while self._local or (sample := self._sub.try_recv()) is not None:
+            got = self._take_local() if self._local else self._decode(sample)
+            if got is not None:
+                self._ahead[got.tick] = got
+                return True
+        return False
 
     def wait_for(self, tick: int, timeout: float | None = None) -> M | None:
         """The message of ``tick`` (None for tick < 0). Raises LockstepTimeout."""

@@ -23,6 +23,7 @@ import msgpack
 import zenoh
 
 from common.config import ServiceConfig
+from common.dataflow import EDGES
 from common.keys import Keys
 from common.local_bus import LocalBus
 from common.messages import Event, Health, to_jsonable
@@ -31,6 +32,7 @@ from common.runtime.inputs import FifoInput, Input, LatestInput, LockstepInput, 
 from common.runtime.pacing import Counters, TickStats
 from common.runtime.publish import Publisher, QoS
 from common.runtime.session import open_session
+from common.runtime.ticks import Output, Port, TickPlan, run_ticks, serve
 
 I = TypeVar("I", bound=Input)
 
@@ -40,7 +42,9 @@ log = logging.getLogger("telelocomotion.node")
 class Node:
     """Base of every service node: a core wired to Zenoh.
 
-    Subclasses declare publishers and inputs in ``__init__`` and implement ``loop()``.
+    Subclasses declare their outputs and ports by edge name (common/dataflow.py) in
+    ``__init__`` and return their tick from ``tick_plan()`` (common/runtime/ticks.py runs
+    it), or, if not ticked, implement ``serve_once()``.
     """
 
     SERVICE: ClassVar[str] = "node"
@@ -66,6 +70,8 @@ class Node:
         self.session = open_session(cfg.zenoh) if session is None else session
         self._inputs: list[Input] = []
         self._publishers: list[Publisher] = []
+        self.outputs: dict[str, Any] = {}  # by edge name: what ``publish`` puts an Output on
+        self.tick = -1  # the tick the loop is at (set by the runtime's tick loop)
         self._events = self.publisher(self.keys.events, qos="event", record=False)
         self._health = self.publisher(self.keys.health(name), qos="bulk", record=False)
         self._queryable = self.session.declare_queryable(
@@ -123,6 +129,46 @@ class Node:
             on_timeout=self._lockstep_fault, capacity=capacity,
         )  # fmt: skip
 
+    def output(self, edge: str, only_when_matched: bool = False) -> Publisher:
+        """The publisher of edge ``edge`` of common/dataflow.py (its key, QoS, recording)."""
+        e = EDGES[edge]
+        if e.producer != self.SERVICE:
+            raise ValueError(f"edge {edge!r} is produced by {e.producer}, not {self.SERVICE}")
+        pub = self.publisher(getattr(self.keys, e.key), qos=e.qos,  # type: ignore[arg-type]
+                             record=e.recorded, only_when_matched=only_when_matched)  # fmt: skip
+        self.outputs[edge] = pub
+        return pub
+
+    def port(
+        self,
+        edge: str,
+        on_timeout: Callable[[int], Any] | None = None,
+        want: Callable[[int], int] | None = None,
+        delay: int | str | None = "edge",
+        timeout: float | None = None,
+    ) -> Port:
+        """An input of edge ``edge`` for the tick loop: in lockstep the message of tick
+        ``k - delay`` (a lockstep input), else the newest (a latest-value input).
+        ``delay``: the edge's (default), or None to read the newest in lockstep too."""
+        e = EDGES[edge]
+        if self.SERVICE not in e.consumers:
+            raise ValueError(f"edge {edge!r} is consumed by {e.consumers}, not {self.SERVICE}")
+        d = e.delay if delay == "edge" else delay
+        key = e.key_expr(self.keys, self.cfg.record.every)
+        if self.lockstep and d is not None:
+            inp: Input = self.lockstep_input(key, e.message)  # type: ignore[arg-type]
+        else:
+            inp = self.latest_input(key, e.message)  # type: ignore[arg-type]
+        return Port(edge, inp, d, on_timeout, want, timeout)  # type: ignore[arg-type]
+
+    def publish(self, out: Output) -> None:
+        """Put an Output's messages on this node's outputs and its events on the bus."""
+        outputs = self.outputs
+        for name, msg in out.messages:
+            outputs[name].put(msg)
+        for kind, payload in out.events:
+            self.event(kind, tick=out.tick, t=out.t, **payload)
+
     def _lockstep_fault(self, key: str, tick: int) -> None:
         self.fault("lockstep_timeout", key=key, tick=tick)
 
@@ -134,24 +180,25 @@ class Node:
     def loop(self) -> None:
         """The service's main loop; returns soon after ``self.stopping`` is set.
 
-        By default: hold at the start gate, then run ``loop_lockstep`` or ``loop_realtime``.
+        Holds at the start gate, then runs the node's tick plan in its mode
+        (common/runtime/ticks.py), or, for a node without one, ``serve_once`` in a loop.
         """
         if not self.wait_for_start():  # the launcher's start gate (timing.wait_for_start)
             return
         self.set_state("active")
-        if self.lockstep:
-            self.loop_lockstep()
+        plan = self.tick_plan()
+        if plan is not None:
+            run_ticks(self, plan)
         else:
-            self.loop_realtime()
+            serve(self, self.serve_once)
 
-    def loop_lockstep(self) -> None:
-        """Lockstep work of the service; the base only answers control requests."""
-        while not self.stopping.wait(0.05):
-            self.process_control()
+    def tick_plan(self) -> TickPlan | None:
+        """The node's tick (stages and ports); None: the node is served, not ticked."""
+        return None
 
-    def loop_realtime(self) -> None:
-        """Realtime work of the service; the base only answers control requests."""
-        self.loop_lockstep()
+    def serve_once(self) -> None:
+        """One round of a node that is not ticked; the base only idles."""
+        self.stopping.wait(0.05)
 
     def handle_control(self, op: str, args: dict) -> dict:
         """Answer a control request (``ctl`` queryable). Override; return a plain dict."""

@@ -15,16 +15,11 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from common.dataflow import delay
 from common.messages import Reference, RobotState
-from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
+from common.runtime.ticks import Output, Retry, Stage, TickPlan
 from services.controller.config import ControllerConfig
 from services.controller.core import ControllerCore
-
-# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
-STATE_DELAY = delay("robot_state")
-REFERENCE_DELAY = delay("reference")
 
 
 class ControllerNode(Node):
@@ -34,96 +29,66 @@ class ControllerNode(Node):
         self.core = ControllerCore(cfg)  # model and QP built before any Zenoh
         super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.cfg: ControllerConfig = cfg
-        self.cmd_pub = self.publisher(self.keys.motor_command, qos="control")
+        self.cmd_pub = self.output("motor_command")
         # ControllerStatus at 1 kHz only while someone subscribes; its recording copy always.
-        self.status_pub = self.publisher(
-            self.keys.controller_status, qos="bulk", only_when_matched=True
-        )
-        if self.lockstep:
-            self.state_in = self.lockstep_input(self.keys.robot_state, RobotState)
-        else:
-            self.state_in = self.latest_input(self.keys.robot_state, RobotState)
-        if self.lockstep and cfg.node.reference_input == "lockstep":
-            self.ref_in = self.lockstep_input(self.keys.reference, Reference)
-        else:
-            self.ref_in = self.latest_input(self.keys.reference, Reference)
+        self.status_pub = self.output("controller_status", only_when_matched=True)
+        self.state_port = self.port("robot_state", on_timeout=self._state_late)
+        latest = cfg.node.reference_input == "latest"
+        self.ref_port = self.port(
+            "reference", on_timeout=self._reference_late, delay=None if latest else "edge",
+            timeout=cfg.node.reference_timeout_s,
+        )  # fmt: skip
         self._ref: Reference | None = None
         self.last_tick = -1  # of the last command: the tick an e-stop is reported at
 
-    # -- loop -------------------------------------------------------------------------
-    def loop_lockstep(self) -> None:
-        tick = 0
-        while not self.stopping.is_set():
-            self.process_control()
-            try:
-                state = self.state_in.wait_for(tick - STATE_DELAY)
-            except LockstepTimeout:
-                if self.stopping.is_set():
-                    return
-                latest = self.state_in.latest
-                if latest is not None and latest.tick > tick:
-                    self.count("resync")
-                    tick = latest.tick  # the sim moved on (or restarted): follow it
-                continue
-            if state is None:
-                continue
-            ref = self._reference_lockstep(tick)
-            self._control(state, ref, tick)
-            tick += 1
+    # -- the tick -------------------------------------------------------------------------
+    def tick_plan(self) -> TickPlan:
+        # realtime: each RobotState is a tick; the newest Reference is held between them
+        return TickPlan(
+            [Stage(self._control, (self.state_port, self.ref_port))],
+            clock=None if self.lockstep else self.state_port,
+            clock_timeout_s=self.cfg.node.state_timeout_s,
+        )
 
-    def _reference_lockstep(self, tick: int) -> Reference | None:
-        want = tick - REFERENCE_DELAY
-        if want < 0:
-            return None
-        if self.cfg.node.reference_input == "latest":
-            return self.ref_in.latest
-        try:
-            ref = self.ref_in.wait_for(want, timeout=self.cfg.node.reference_timeout_s)
-        except LockstepTimeout:
-            if self.stopping.is_set():
-                return self._ref
-            self.count("reference_timeouts")
-            return self._ref  # hold the last reference (zero-order hold)
+    def _state_late(self, tick: int) -> None:
+        latest = self.state_port.inp.latest
+        if latest is not None and latest.tick > tick:
+            self.count("resync")
+            raise Retry(latest.tick)  # the sim moved on (or restarted): follow it
+        raise Retry
+
+    def _reference_late(self, tick: int) -> Reference | None:
+        self.count("reference_timeouts")
+        return None  # the last reference is held (zero-order hold)
+
+    def _stale_reference(self) -> bool:
+        return self.ref_port.inp.age() > self.cfg.timing.stale_s
+
+    def _control(self, tick: int, state: RobotState | None, ref: Reference | None) -> Output | None:
+        if state is None:
+            raise Retry
         if ref is not None:
             self._ref = ref
-        return ref
-
-    def loop_realtime(self) -> None:
-        timeout = self.cfg.node.state_timeout_s
-        while not self.stopping.is_set():
-            self.process_control()
-            state = self.state_in.wait(timeout)
-            if state is None:
-                self.count("late")
-                continue
-            newest = self.ref_in.poll()
-            if newest is not None:
-                self._ref = newest
-            elif self._ref is not None and self.ref_in.age() > self.cfg.timing.stale_s:
-                self.count("stale_reference")
-            self._control(state, self._ref, state.tick)
-
-    def _control(self, state: RobotState, ref: Reference | None, tick: int) -> None:
-        t0 = time.perf_counter()
+        elif not self.lockstep and self._ref is not None and self._stale_reference():
+            self.count("stale_reference")
         want_status = self.status_pub.wanted(tick)
+        t0 = time.perf_counter()
         cmd, status, events = self.core.step(
-            state, ref, tick, seq=self.cmd_pub.next_seq(), with_status=want_status
+            state, self._ref, tick, seq=self.cmd_pub.next_seq(), with_status=want_status
         )
         self.cmd_pub.put(cmd)
         self.last_tick = tick
         dt = time.perf_counter() - t0
-        self.record_tick(dt)
         if want_status and status is not None:
             self.status_pub.put(
                 status.replace(seq=self.status_pub.next_seq(), tick_compute_time=dt)
             )
-        for kind, payload in events:
-            self.event(kind, tick=tick, t=cmd.t, **payload)
         if self.core.faulted:
             if self.state != "faulted":
                 self.set_state("faulted")
         elif self.state == "faulted":
             self.set_state("active")
+        return Output(tick, cmd.t, events=events) if events else None
 
     # -- control ------------------------------------------------------------------------
     def on_estop(self, event) -> int:

@@ -8,20 +8,14 @@ Run: ``python -m services.controller.scripted_node [--set walk=true --set profil
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
 from common.config import ServiceConfig
-from common.dataflow import delay
 from common.messages import RobotState
-from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
-from common.runtime.pacing import Pacer
+from common.runtime.ticks import Output, Retry, Stage, TickPlan
 from services.controller.scripted import ScriptedConfig, ScriptedReference
-
-# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
-ROBOT_DELAY = delay("robot_state_to_reference")
 
 
 @dataclass
@@ -57,54 +51,25 @@ class ScriptedReferenceNode(Node):
     def __init__(self, cfg: ScriptedRefConfig, session: Any = None, bus=None) -> None:
         super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.cfg: ScriptedRefConfig = cfg
-        self.ref_pub = self.publisher(self.keys.reference, qos="control")
-        if self.lockstep:
-            self.state_in = self.lockstep_input(self.keys.robot_state, RobotState)
-        else:
-            self.state_in = self.latest_input(self.keys.robot_state, RobotState)
+        self.ref_pub = self.output("reference")
+        self.robot_port = self.port("robot_state_to_reference")
         self.core: ScriptedReference | None = None
 
-    def loop(self) -> None:
-        self.set_state("active")
-        # the first RobotState (tick 0) initialises the script (feet, CoM)
-        while self.core is None and not self.stopping.is_set():
-            self.process_control()
-            if self.lockstep:
-                try:
-                    first = self.state_in.wait_for(0)
-                except LockstepTimeout:
-                    continue
-            else:
-                first = self.state_in.wait(0.1)
-            if first is not None:
-                self.core = ScriptedReference(self.cfg.scripted_config(), first)
-                self._publish(0, None)
-        if self.lockstep:
-            tick = 1
-            while not self.stopping.is_set():
-                self.process_control()
-                try:
-                    want = tick - ROBOT_DELAY
-                    prev = self.state_in.wait_for(want) if want > 0 else first
-                except LockstepTimeout:
-                    continue
-                self._publish(tick, prev)
-                tick += 1
-        else:
-            pacer = Pacer(self.cfg.timing.dt)
-            tick = 1
-            while not self.stopping.is_set():
-                self.process_control()
-                pacer.wait()
-                self._publish(tick, self.state_in.latest)
-                tick += 1
+    def tick_plan(self) -> TickPlan:
+        return TickPlan([Stage(self._tick, (self.robot_port,), paced=True)])
 
-    def _publish(self, tick: int, prev: RobotState | None) -> None:
-        assert self.core is not None
-        t0 = time.perf_counter()
+    def _tick(self, tick: int, prev: RobotState | None, missed: int = 0) -> Output:
+        if self.core is None:  # the first RobotState (tick 0) initialises the script
+            first = self.robot_port.read(0) if self.lockstep else self.robot_port.inp.wait(0.1)
+            if first is None:
+                raise Retry
+            self.core = ScriptedReference(self.cfg.scripted_config(), first)
+            self.tick = tick = 0
+            prev = None
+        elif not self.lockstep:
+            prev = self.robot_port.inp.latest  # realtime: the newest, held
         ref = self.core.step(tick, prev)
-        self.ref_pub.put(ref.replace(seq=self.ref_pub.next_seq()))
-        self.record_tick(time.perf_counter() - t0)
+        return Output(tick, ref.t, [("reference", ref.replace(seq=self.ref_pub.next_seq()))])
 
     def handle_control(self, op: str, args: dict) -> dict:
         if op != "info":

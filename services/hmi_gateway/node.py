@@ -13,15 +13,10 @@ import math
 import socket
 import time
 
-from common.dataflow import delay
-from common.messages import Event, HapticCommand, HumanState, RobotState
-from common.runtime.inputs import LockstepTimeout
+from common.messages import Event, HapticCommand, HumanState
 from common.runtime.node import Node
 from services.hmi_gateway.config import HmiGatewayConfig
 from services.hmi_gateway.core import GatewayCore
-
-# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
-HAPTIC_DELAY = delay("haptic")
 
 log = logging.getLogger("telelocomotion.hmi_gateway")
 _MAX_DATAGRAM = 2048  # larger than any valid packet; a longer one is truncated -> "size"
@@ -34,16 +29,12 @@ class HmiGatewayNode(Node):
         super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.gcfg = cfg
         self.core = GatewayCore(cfg)
-        self.human_pub = self.publisher(self.keys.human_state, qos="control")
-        if self.lockstep:
-            self.haptic_in = self.lockstep_input(self.keys.haptic, HapticCommand)
-        else:
-            self.haptic_in = self.latest_input(self.keys.haptic, HapticCommand)
+        self.human_pub = self.output("human_state")
+        self.haptic_port = self.port("haptic", on_timeout=self._haptic_late)
         # Staleness of the robot only needs ~ms resolution: its 100 Hz recording copy does,
         # and spares the sim one more 1 kHz link.
         every = cfg.record.every
-        robot_key = self.keys.rec(self.keys.robot_state) if every else self.keys.robot_state
-        self.robot_in = self.latest_input(robot_key, RobotState)
+        self.robot_port = self.port("robot_watch")
         # The force actually sent (after the safety filter), for the recording only.
         self._sent_every = every
         self.sent_pub = (
@@ -102,14 +93,14 @@ class HmiGatewayNode(Node):
         return tick * self.cfg.timing.dt if self.lockstep else time.monotonic()
 
     def _update_robot(self) -> None:
-        msg = self.robot_in.poll()
+        msg = self.robot_port.newest()
         if self.lockstep:
             if msg is not None:
                 self._robot_seen_tick = max(self._robot_seen_tick, msg.tick)
             # Before the first RobotState, count from tick 0 (deterministic grace).
             self.core.set_robot_time(max(self._robot_seen_tick, 0) * self.cfg.timing.dt)
         elif msg is not None:
-            self.core.set_robot_time(self.robot_in.latest_time)
+            self.core.set_robot_time(self.robot_port.inp.latest_time)
 
     def _counters_to_health(self) -> None:
         for k, v in self.core.counters.items():
@@ -130,29 +121,30 @@ class HmiGatewayNode(Node):
             self.set_state("degraded")
             self.event("hmi_lost", tick=self.core.last_tick, since_s=wall - self._last_valid)
 
-    # -- loop -------------------------------------------------------------------------
-    def loop(self) -> None:
-        sock = self.sock
-        buf = self._buf
-        while not self.stopping.is_set():
-            self.process_control()
-            self._drain_events()
-            try:
-                n, addr = sock.recvfrom_into(buf)
-            except (TimeoutError, BlockingIOError):
-                self._watchdog(time.monotonic())
-                self._counters_to_health()
-                continue
-            except OSError:
-                self.count("socket_errors")
-                continue
-            t0 = time.perf_counter()
-            self._handle(bytes(buf[:n]), addr)
-            self.record_tick(time.perf_counter() - t0)
-            if self.stats.count % 64 == 0:  # Health reads node counters; copy ours in
-                self._counters_to_health()
+    # -- serving the cRIO ---------------------------------------------------------------
+    def serve_once(self) -> None:
+        """One datagram (or the socket's timeout): the gateway's work is driven by the cRIO's
+        packets, in both modes (common/runtime/ticks.py ``serve``)."""
+        self._drain_events()
+        try:
+            n, addr = self.sock.recvfrom_into(self._buf)
+        except (TimeoutError, BlockingIOError):
             self._watchdog(time.monotonic())
-        self._shutdown()
+            self._counters_to_health()
+            return
+        except OSError:
+            self.count("socket_errors")
+            return
+        t0 = time.perf_counter()
+        self._handle(bytes(self._buf[:n]), addr)
+        self.record_tick(time.perf_counter() - t0)
+        if self.stats.count % 64 == 0:  # Health reads node counters; copy ours in
+            self._counters_to_health()
+        self._watchdog(time.monotonic())
+
+    def _haptic_late(self, tick: int) -> None:
+        self.core.fault = True  # the node base already raised the Event
+        return None
 
     def _handle(self, data: bytes, addr: tuple) -> None:
         wall = time.monotonic()
@@ -183,18 +175,13 @@ class HmiGatewayNode(Node):
                 self.set_state("active")
         if self.lockstep:
             if not self.core.fault and not self.core.shutdown:
-                try:
-                    cmd = self.haptic_in.wait_for(tick - HAPTIC_DELAY)
-                except LockstepTimeout:
-                    cmd = None
-                    if not self.stopping.is_set():
-                        self.core.fault = True  # the node base already raised the Event
+                cmd = self.haptic_port.lockstep(tick)  # raises Stop if stopping
                 if cmd is not None:
                     self.core.set_command(cmd, cmd.tick * self.cfg.timing.dt)
         else:
-            cmd = self.haptic_in.poll()
+            cmd = self.haptic_port.newest()
             if cmd is not None:
-                self.core.set_command(cmd, self.haptic_in.latest_time)
+                self.core.set_command(cmd, self.haptic_port.inp.latest_time)
         self._update_robot()
         reply = self.core.reply(self._now(tick), human)
         sock_send(self.sock, reply, addr)
@@ -237,6 +224,7 @@ class HmiGatewayNode(Node):
         self._counters_to_health()
 
     def on_stop(self) -> None:
+        self._shutdown()
         self.sock.close()
 
 

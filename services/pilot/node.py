@@ -17,9 +17,8 @@ import numpy as np
 from common.dataflow import delay
 from common.hmi_wire import Codec, WireError
 from common.messages import RobotState
-from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
-from common.runtime.pacing import Pacer
+from common.runtime.ticks import CallOutput, Output, Stage, Stop, TickPlan
 from services.pilot.config import PilotConfig
 from services.pilot.core import PilotCore, PilotOutput, lean_mapping
 from services.pilot.human import HumanParams
@@ -71,16 +70,19 @@ class PilotNode(Node):
         self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
         self.address = self.sock.getsockname()
         self.feedback = cfg.pilot.robot_feedback
-        # The recording copy spares the sim a 1 kHz link (the gateway watches it too).
-        self._view_every = max(1, cfg.record.every)
-        robot_key = (
-            self.keys.rec(self.keys.robot_state) if cfg.record.every else self.keys.robot_state
+        # The recording copy spares the sim a 1 kHz link (the gateway watches it too): the
+        # pilot sees the newest copy at or before k - delay (held between copies).
+        every = max(1, cfg.record.every)
+        self.robot_port = (
+            self.port("robot_view", on_timeout=self._robot_late,
+                      want=lambda k: (k - VIEW_DELAY) - (k - VIEW_DELAY) % every)
+            if self.feedback else None
+        )  # fmt: skip
+        self._view: RobotState | None = None  # realtime: the newest RobotState seen
+        # the cRIO sample goes out on UDP; in lockstep its put waits for the reply
+        self.outputs["crio_sample"] = CallOutput(
+            self._send_and_wait if self.lockstep else self._send
         )
-        if self.lockstep and self.feedback:
-            self.robot_in = self.lockstep_input(robot_key, RobotState)
-        else:
-            self.robot_in = self.latest_input(robot_key, RobotState)
-        self._view: RobotState | None = None
         self.force = np.zeros(2)
         self.tick = 0
         self.replies = 0
@@ -120,8 +122,27 @@ class PilotNode(Node):
                 return
             self._accept_reply(bytes(self._buf[:n]), addr, None)
 
-    def _send_and_wait(self, packet: bytes, seq: int) -> bool:
-        """Lockstep: send, wait for the reply of ``seq``, resending; False on timeout."""
+    def _send_and_wait(self, out: tuple[int, bytes]) -> None:
+        """Lockstep: send, wait for the reply of the packet's tick, resending; like a cRIO,
+        without a reply the pilot keeps sending and goes on without haptic feedback until
+        replies return (reported once per outage)."""
+        tick, packet = out
+        if self._reply_for(packet, tick):
+            if self._reply_lost:
+                self._reply_lost = False
+                self.event("recovered", tick=tick, t=tick * self.cfg.timing.dt,
+                           key="haptic reply")  # fmt: skip
+            return
+        if self.stopping.is_set():
+            raise Stop
+        self.force[:] = 0.0
+        self.count("no_haptic_reply")
+        if not self._reply_lost:
+            self._reply_lost = True
+            self.fault("no_haptic_reply", tick=tick)
+
+    def _reply_for(self, packet: bytes, seq: int) -> bool:
+        """Send, wait for the reply of ``seq``, resending; False on timeout."""
         deadline = time.monotonic() + self.cfg.timing.lockstep_timeout_s
         resend_s = self.pcfg.udp.resend_s
         self.sock.sendto(packet, self.gateway)
@@ -147,6 +168,12 @@ class PilotNode(Node):
                 return True
         return False
 
+    def _send(self, out: tuple[int, bytes]) -> None:
+        try:
+            self.sock.sendto(out[1], self.gateway)
+        except OSError:
+            self.count("socket_errors")
+
     # -- one tick -----------------------------------------------------------------------
     def _step(self, tick: int, robot: RobotState | None) -> bytes:
         return self.codec.encode_state(self._advance(tick, robot).sample)
@@ -166,71 +193,28 @@ class PilotNode(Node):
                        scenario=self.core.scenario.name, **ev.payload())  # fmt: skip
         return out
 
-    def _robot_view(self, tick: int) -> RobotState | None:
-        """Lockstep: the newest robot state the pilot sees at ``tick`` (held between copies)."""
-        want = tick - tick % self._view_every
-        if self._view is not None and self._view.tick == want:
-            return self._view
-        try:
-            self._view = self.robot_in.wait_for(want)
-        except LockstepTimeout:
-            # A person keeps stepping when the robot's picture freezes: no visual feedback
-            # this tick (the node base has reported the fault).
-            self._view = None
-            if not self.stopping.is_set():
-                self.count("robot_timeouts")
-        return self._view
+    def _robot_late(self, tick: int) -> None:
+        # A person keeps stepping when the robot's picture freezes: no visual feedback
+        # this tick (the node base has reported the fault).
+        self.count("robot_timeouts")
+        return None
 
-    def loop_lockstep(self) -> None:
-        while not self.stopping.is_set():
-            self.process_control()
-            k = self.tick
-            t0 = time.perf_counter()
-            robot = None
-            seen = k - VIEW_DELAY
-            if self.feedback and seen >= 0:
-                robot = self._robot_view(seen)
-                if robot is None and self.stopping.is_set():
-                    return
-            packet = self._step(k, robot)
-            self.record_tick(time.perf_counter() - t0)
-            if not self._send_and_wait(packet, k):
-                if self.stopping.is_set():
-                    return
-                # Like a cRIO, keep sending: the pilot goes on without haptic feedback
-                # until replies return (reported once per outage).
-                self.force[:] = 0.0
-                self.count("no_haptic_reply")
-                if not self._reply_lost:
-                    self._reply_lost = True
-                    self.fault("no_haptic_reply", tick=k)
-            elif self._reply_lost:
-                self._reply_lost = False
-                self.event("recovered", tick=k, t=k * self.cfg.timing.dt, key="haptic reply")
-            self.tick = k + 1
+    def tick_plan(self) -> TickPlan:
+        ports = (self.robot_port,) if self.robot_port is not None else ()
+        return TickPlan([Stage(self._tick, ports, paced=True)], first_tick=self.tick)
 
-    def loop_realtime(self) -> None:
-        pacer = Pacer(self.cfg.timing.dt)
-        robot = None
-        while not self.stopping.is_set():
-            self.process_control()
-            t0 = time.perf_counter()
+    def _tick(self, tick: int, robot: RobotState | None = None, missed: int = 0) -> Output:
+        if not self.lockstep:
             self._drain_replies()
-            if self.feedback:
-                msg = self.robot_in.poll()
-                robot = msg if msg is not None else robot
-            packet = self._step(self.tick, robot)
-            try:
-                self.sock.sendto(packet, self.gateway)
-            except OSError:
-                self.count("socket_errors")
-            self.record_tick(time.perf_counter() - t0)
-            missed = pacer.wait()
+            self._view = robot = robot if robot is not None else self._view
             if missed:
                 self.count("late", missed)
                 for j in range(missed):  # keep the body on the wall clock
-                    self._advance(self.tick + 1 + j, robot)
-            self.tick += 1 + missed
+                    self._advance(tick + j, robot)
+                tick += missed
+                self.tick = tick
+        packet = self._step(tick, robot)
+        return Output(tick, messages=[("crio_sample", (tick, packet))])
 
     def on_estop(self, event) -> int:
         # The pilot stands for a person: the e-stop does not stop them. The scenario goes

@@ -77,16 +77,16 @@ class RecorderNode(Node):
                 self.count("rejected")
         return n
 
-    def loop(self) -> None:
-        self.set_state("active")
-        while not self.stopping.is_set():
-            t0 = time.perf_counter()
-            n = self._write_pending()
-            if n:
-                self.record_tick(time.perf_counter() - t0)
-            self.process_control()
-            if n < 100:
-                self.stopping.wait(0.005)
+    def wait_for_start(self) -> bool:
+        return True  # what comes before the clocks start is recorded too
+
+    def serve_once(self) -> None:
+        t0 = time.perf_counter()
+        n = self._write_pending()
+        if n:
+            self.record_tick(time.perf_counter() - t0)
+        if n < 100:
+            self.stopping.wait(0.005)
 
     def handle_control(self, op: str, args: dict) -> dict:
         if op == "flush":

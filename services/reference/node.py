@@ -36,19 +36,13 @@ from typing import Any
 
 import numpy as np
 
-from common.dataflow import delay
 from common.messages import HapticFlags, HumanState, RobotState
-from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
-from common.runtime.pacing import Pacer
+from common.runtime.ticks import Output, Retry, Stage, TickPlan
 
 from .config import ReferenceConfig
 from .core import ReferenceCore, ReferenceOutput
 from .engagement import STATE_CODE
-
-# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
-HUMAN_DELAY = delay("human_state")
-ROBOT_DELAY = delay("robot_state_to_reference")
 
 log = logging.getLogger(__name__)
 
@@ -60,61 +54,91 @@ class ReferenceNode(Node):
         self.core = ReferenceCore(cfg)  # bad config fails before any Zenoh
         super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.cfg: ReferenceConfig = cfg
-        self.ref_pub = self.publisher(self.keys.reference, qos="control")
-        self.haptic_pub = self.publisher(self.keys.haptic, qos="control")
-        if self.lockstep:
-            self.human_in = self.lockstep_input(self.keys.human_state, HumanState)
-            self.robot_in = self.lockstep_input(self.keys.robot_state, RobotState)
-            # Read without blocking while the pilot is lost (a ring of one, decoded on poll).
-            self.human_probe = self.latest_input(self.keys.human_state, HumanState)
-        else:
-            self.human_in = self.latest_input(self.keys.human_state, HumanState)
-            self.robot_in = self.latest_input(self.keys.robot_state, RobotState)
+        self.output("reference")
+        self.output("haptic")
+        self.human_port = self.port("human_state", on_timeout=self._human_late)
+        self.robot_port = self.port("robot_state_to_reference", on_timeout=self._robot_late)
         self.tick = 0
         self.pilot_lost = False  # lockstep: stopped waiting for the pilot
         self.last_output: ReferenceOutput | None = None
         self._pending_engage: tuple[int, bool] | None = None  # (at tick, on)
         self.stamp = -1  # the tick of the last outputs (realtime: on the robot's time)
         self._core_failing = False
+        self._robot_tick, self._robot_at = 0, None  # realtime: the newest RobotState's
+        self._t_start = time.monotonic()  # tick and when it arrived; the core's clock
 
-    # -- loop -------------------------------------------------------------------------
-    def _publish(self, out: ReferenceOutput) -> None:
+    # -- the tick -------------------------------------------------------------------------
+    def tick_plan(self) -> TickPlan:
+        # The robot's state before the pilot's: while the pilot is lost, a returning pilot
+        # has had the robot's time to send (both are waited for otherwise: same values).
+        stage = Stage(self._tick, (self.robot_port, self.human_port), paced=True)
+        self._t_start = time.monotonic()  # realtime: the origin of the core's clock
+        return TickPlan(
+            [stage],
+            first_tick=self.tick,
+            await_first=self.human_port if self.lockstep else None,
+            await_first_s=self.cfg.lockstep.startup_timeout_s,
+            on_await_timeout=self._pilot_absent,
+        )
+
+    def _human_late(self, tick: int) -> None:
+        self._lose_pilot()
+        return None
+
+    def _robot_late(self, tick: int) -> None:
+        raise Retry  # already a fault; the robot side owns time: keep waiting for it
+
+    def _lose_pilot(self) -> None:
+        # stop waiting for the pilot: take HumanState(k) only if it is already here
+        self.pilot_lost = True
+        self.human_port.window = 0
+        self.count("pilot_lost")
+
+    def _pilot_absent(self) -> None:
+        self._lose_pilot()
+        self.fault("lockstep_timeout", key=self.human_port.inp.key, tick=self.tick)
+
+    def _tick(
+        self, tick: int, robot: RobotState | None, human: HumanState | None, missed: int = 0
+    ) -> Output:
+        dt = self.cfg.timing.dt
+        if self.lockstep:
+            if self.pilot_lost and human is not None:
+                self.pilot_lost = False  # back in step: wait for the pilot again from k + 1
+                self.human_port.window = None
+                self.count("pilot_recovered")
+            t = tick * dt
+        else:
+            now = time.monotonic()
+            if robot is not None:
+                self._robot_tick, self._robot_at = robot.tick, now
+            # stamped on the robot's time (the sim's tick), aged on this clock
+            # -1 (no tick, DESIGN 4) until the robot's time is known
+            at = self._robot_at
+            tick = -1 if at is None else self._robot_tick + int((now - at) / dt)
+            t = now - self._t_start
+        self.stamp = tick
+        self._take_pending(tick)
+        return self._output(self._step(human, robot, tick, t))
+
+    def _output(self, out: ReferenceOutput) -> Output:
+        msgs: list[tuple[str, Any]] = []
         if out.reference is not None:  # None: standby before the robot's state is known
-            self.ref_pub.put(out.reference)
+            msgs.append(("reference", out.reference))
         if self.estopped:  # no force asked of the pilot (the gateway zeroes it too)
             flags = out.haptic.flags | HapticFlags.ESTOP
             out.haptic = out.haptic.replace(force=np.zeros(2), flags=flags)
-        self.haptic_pub.put(out.haptic)
-        stamp = out.haptic
-        for kind, payload in out.events:
-            self.event(kind, tick=stamp.tick, t=stamp.t, **payload)
+        msgs.append(("haptic", out.haptic))
+        for kind, _ in out.events:
             if kind == "pilot_stale":
                 self.set_state("degraded")
             elif kind == "pilot_resumed" and self.state == "degraded":
                 self.set_state("active")
         self.last_output = out
+        return Output(out.haptic.tick, out.haptic.t, msgs, out.events)
 
     def on_estop(self, event) -> int:
         return self.stamp
-
-    def _human_lockstep(self, tick: int) -> HumanState | None:
-        if self.pilot_lost:
-            msg = self.human_probe.poll()
-            if msg is None or msg.tick != tick:
-                return None
-            self.pilot_lost = False  # back in step: wait for the pilot again from k + 1
-            self.count("pilot_recovered")
-            return msg
-        if self.human_in.received == 0:
-            return self._first_human(tick)
-        try:
-            return self.human_in.wait_for(tick)  # timing.lockstep_timeout_s
-        except LockstepTimeout:
-            if self.stopping.is_set():
-                raise
-            self.pilot_lost = True
-            self.count("pilot_lost")
-            return None
 
     def _step(self, human, robot, tick: int, t: float) -> ReferenceOutput:
         """The core's tick; a bug in it (it should not raise) holds the last Reference with
@@ -144,75 +168,6 @@ class ReferenceNode(Node):
         if pending is not None and tick >= pending[0]:
             self._pending_engage = None
             self._engage(pending[1])
-
-    def _first_human(self, tick: int) -> HumanState | None:
-        """Lockstep start: wait for the pilot's first HumanState while answering control
-        requests (an engage sent before the clocks start must not wait for tick 0)."""
-        end = time.monotonic() + self.cfg.lockstep.startup_timeout_s
-        while not self.stopping.is_set():
-            msg = self.human_in.poll_for(tick)
-            if msg is not None:
-                return msg
-            self.process_control()
-            if time.monotonic() > end:
-                self.pilot_lost = True
-                self.count("pilot_lost")
-                self.fault("lockstep_timeout", key=self.human_in.key, tick=tick)
-                return None
-            self.stopping.wait(0.0005)
-        raise LockstepTimeout(self.human_in.key, tick, 0.0)
-
-    def loop_lockstep(self) -> None:
-        clock = time.perf_counter
-        dt = self.cfg.timing.dt
-        while not self.stopping.is_set():
-            self.process_control()
-            tick = self.tick
-            lost = self.pilot_lost
-            human = None if lost else self._human_lockstep(tick - HUMAN_DELAY)
-            while True:
-                try:
-                    robot = self.robot_in.wait_for(tick - ROBOT_DELAY)
-                    break
-                except LockstepTimeout:
-                    if self.stopping.is_set():
-                        return
-                    self.process_control()  # already a fault; keep waiting for the robot
-            if lost:  # after the robot's state: a returning pilot has had time to send
-                human = self._human_lockstep(tick - HUMAN_DELAY)
-            self.stamp = tick
-            self._take_pending(tick)
-            t0 = clock()
-            out = self._step(human, robot, tick, tick * dt)
-            self.record_tick(clock() - t0)
-            self._publish(out)
-            self.tick = tick + 1
-
-    def loop_realtime(self) -> None:
-        clock = time.perf_counter
-        dt = self.cfg.timing.dt
-        pacer = Pacer(dt)
-        start = time.monotonic()
-        robot_tick, robot_at = 0, None  # the newest RobotState's tick, when it arrived
-        while not self.stopping.is_set():
-            self.process_control()
-            pacer.wait()
-            t0 = clock()
-            now = time.monotonic()
-            human = self.human_in.poll()
-            robot = self.robot_in.poll()
-            if robot is not None:
-                robot_tick, robot_at = robot.tick, now
-            # stamped on the robot's time (the sim's tick), aged on this clock
-            # -1 (no tick, DESIGN 4) until the robot's time is known
-            tick = -1 if robot_at is None else robot_tick + int((now - robot_at) / dt)
-            self.stamp = tick
-            self._take_pending(tick)
-            out = self._step(human, robot, tick, now - start)
-            self.record_tick(clock() - t0)
-            self._publish(out)
-            self.tick += 1
-            self.counters["overruns"] = pacer.overruns
 
     # -- control ------------------------------------------------------------------------
     def handle_control(self, op: str, args: dict) -> dict:

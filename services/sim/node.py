@@ -21,19 +21,14 @@ commands ignored until ctl clear_estop: the robot settles, the clock keeps runni
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
-from common.dataflow import delay
 from common.messages import MotorCommand
-from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
 from common.runtime.pacing import Pacer
+from common.runtime.ticks import Retry, Stage, Stop, TickPlan
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
-
-# Lockstep delays of this node's inputs (ticks), declared once in common/dataflow.py
-COMMAND_DELAY = delay("motor_command")
 
 
 class SimNode(Node):
@@ -43,16 +38,32 @@ class SimNode(Node):
         self.core = SimCore(cfg)  # before the base: a bad keyframe fails before any Zenoh
         super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.cfg: SimConfig = cfg
-        self.state_pub = self.publisher(self.keys.robot_state, qos="control")
-        if self.lockstep:
-            self.cmd_in = self.lockstep_input(self.keys.motor_command, MotorCommand)
-        else:
-            self.cmd_in = self.latest_input(self.keys.motor_command, MotorCommand)
+        self.state_pub = self.output("robot_state")
+        self.cmd_port = self.port("motor_command", on_timeout=self._command_late)
+        self._damped = 0  # ticks damped since the controller was lost (lockstep)
+        self._damp_pacer: Pacer | None = None
         self.paused = cfg.sim.start_paused
         self.steps = 0  # physics steps taken by this node (sim.max_ticks counts these)
         self._last_cmd: MotorCommand | None = None
 
-    # -- loop -------------------------------------------------------------------------
+    # -- the tick -------------------------------------------------------------------------
+    def tick_plan(self) -> TickPlan:
+        # RobotState(k) goes out before the sim waits for (lockstep) or sleeps to the
+        # period and takes (realtime) the MotorCommand that answers it
+        return TickPlan(
+            [Stage(self._publish_state), Stage(self._step, (self.cmd_port,), paced=True)],
+            before_tick=self._before_tick,
+        )
+
+    def _before_tick(self) -> bool:
+        self._publish_events()
+        if self.paused:
+            return False
+        if self.cfg.sim.max_ticks > 0 and self.steps >= self.cfg.sim.max_ticks and self._done():
+            raise Stop
+        self.tick = self.core.tick  # the sim owns the robot's time (a reset moves it)
+        return True
+
     def _done(self) -> bool:
         n = self.cfg.sim.max_ticks
         if n > 0 and self.steps >= n:
@@ -66,124 +77,81 @@ class SimNode(Node):
             return True
         return False
 
-    def _publish_state(self) -> None:
+    def _publish_state(self, tick: int) -> None:
         st = self.core.state()
         self.state_pub.put(st.replace(seq=self.state_pub.next_seq()))
 
-    def loop_lockstep(self) -> None:
-        # The 1 kHz path: attributes bound once, and the cheap tests (events queued, tick
-        # budget reached) made here before calling out.
-        clock = time.perf_counter
-        core, cmd_in, stopping = self.core, self.cmd_in, self.stopping
-        max_ticks = self.cfg.sim.max_ticks
-        while not stopping.is_set():
-            self.process_control()
-            if core.events:
-                self._publish_events()
-            if self.paused:
-                stopping.wait(0.005)
-                continue
-            if max_ticks > 0 and self.steps >= max_ticks and self._done():
-                return
-            tick = core.tick
-            self._publish_state()
-            try:
-                cmd = cmd_in.wait_for(tick - COMMAND_DELAY)
-            except LockstepTimeout:
-                if self.stopping.is_set():
-                    return
-                # Already a fault (Event + Health). Before the first command this is the
-                # stack starting: republish and wait. After it, a dead controller must
-                # leave a safe robot, not a frozen one: damp on the wall clock until
-                # commands return.
-                if self.steps > 0:
-                    self._damp_until_commanded()
-                continue
-            if self.state == "faulted":
-                self.set_state("active")
-                self.event("recovered", tick=tick, key=self.keys.motor_command)
-            t0 = clock()
-            core.step(cmd)
-            self.steps += 1
-            self.record_tick(clock() - t0)
-
-    def _damp_until_commanded(self) -> None:
-        """Lockstep fallback: joint damping paced at 1 kHz, until MotorCommand(k) arrives."""
-        pacer = Pacer(self.cfg.timing.dt)
+    def _command_late(self, tick: int) -> MotorCommand | None:
+        """Lockstep: MotorCommand(k) did not come (a fault, already reported). Before the
+        first command this is the stack starting: republish RobotState(k) and wait again.
+        After it, a dead controller must leave a safe robot, not a frozen one: joint damping
+        on the wall clock, taking a recent command as soon as one comes back."""
+        if self.steps == 0:
+            raise Retry
         self.set_state("degraded")
-        damped = 0
-        while not self.stopping.is_set():
-            self.process_control()
-            self._publish_events()
-            # A controller that comes back answers the states it finds queued, a few ticks
-            # behind the damping clock: take a recent one and lockstep catches up from it.
-            cmd = self.cmd_in.poll_for(self.core.tick - COMMAND_DELAY, window=50)
-            if cmd is not None:
-                self.event("recovered", tick=self.core.tick, t=self.core.tick * self.core.dt,
-                           key=self.keys.motor_command, damped_ticks=damped)  # fmt: skip
-                self.set_state("active")
-                self.core.step(cmd)
-                self.steps += 1
-                return
-            if self._done():
-                self.stopping.set()
-                return
-            if not self.paused:
-                self.core.step(None)  # None = joint damping (the motor model's safe state)
-                self.steps += 1
-                damped += 1
-                self.count("damped_ticks")
-                self._publish_state()
-            pacer.wait()
+        self.cmd_port.window = 50  # a controller that returns answers the queued states
+        self._damped = 0
+        self._damp_pacer = Pacer(self.cfg.timing.dt)
+        return None
 
-    def loop_realtime(self) -> None:
-        clock = time.perf_counter
-        pacer = Pacer(self.cfg.timing.dt)
-        stale_s = self.cfg.sim.stale_command_s
-        max_catch_up = max(0, self.cfg.sim.max_catch_up_ticks)
-        while not self.stopping.is_set():
-            self.process_control()
-            self._publish_events()
-            if self.paused:
-                pacer.wait()
-                continue
-            if self._done():
-                return
-            tick = self.core.tick
-            self._publish_state()
-            missed = pacer.wait()
-            t0 = clock()
-            newest = self.cmd_in.poll()
-            if newest is not None:
-                self._last_cmd = newest
-                if newest.state_tick < tick:
-                    self.count("late")
-            cmd = self._last_cmd
-            if cmd is None and self.steps == 0:
-                # No controller yet: the robot is held where it starts (a gantry), time does
-                # not run; started before its controller, damped, it would sink and fall.
-                self.count("held_ticks")
-                continue
-            if cmd is not None and self.cmd_in.age() > stale_s:
-                cmd = None
+    def _step(self, tick: int, cmd: MotorCommand | None, missed: int = 0) -> None:
+        if self.lockstep:
+            self._step_lockstep(tick, cmd)
+        else:
+            self._step_realtime(tick, cmd, missed)
+
+    def _step_lockstep(self, tick: int, cmd: MotorCommand | None) -> None:
+        core = self.core
+        if self.cmd_port.window is not None:  # damping until commands return
             if cmd is None:
-                self.count("stale_commands")
-                if self.state == "active":
-                    self.set_state("degraded")
-            elif self.state == "degraded":
-                self.set_state("active")
-            # The periods this process lost (the CPU was elsewhere) pass for the robot too,
-            # under the command it holds: sim time stays on the wall clock the pilot keeps.
-            catch_up = min(missed, max_catch_up)
-            if missed > max_catch_up:
-                self.count("stalls")
-            if catch_up:
-                self.count("catch_up_ticks", catch_up)
-            for _ in range(1 + catch_up):
-                self.core.step(cmd)
+                if self._done():
+                    raise Stop
+                core.step(None)  # None = joint damping (the motor model's safe state)
                 self.steps += 1
-            self.record_tick(clock() - t0)
-            self.counters["overruns"] = pacer.overruns
+                self._damped += 1
+                self.count("damped_ticks")
+                self._damp_pacer.wait()
+                return
+            self.cmd_port.window = None
+            self.event("recovered", tick=core.tick, t=core.tick * core.dt,
+                       key=self.keys.motor_command, damped_ticks=self._damped)  # fmt: skip
+            self.set_state("active")
+        elif self.state == "faulted":
+            self.set_state("active")
+            self.event("recovered", tick=tick, key=self.keys.motor_command)
+        core.step(cmd)
+        self.steps += 1
+
+    def _step_realtime(self, tick: int, newest: MotorCommand | None, missed: int) -> None:
+        if newest is not None:
+            self._last_cmd = newest
+            if newest.state_tick < tick:
+                self.count("late")
+        cmd = self._last_cmd
+        if cmd is None and self.steps == 0:
+            # No controller yet: the robot is held where it starts (a gantry), time does
+            # not run; started before its controller, damped, it would sink and fall.
+            self.count("held_ticks")
+            return
+        if cmd is not None and self.cmd_port.inp.age() > self.cfg.sim.stale_command_s:
+            cmd = None
+        if cmd is None:
+            self.count("stale_commands")
+            if self.state == "active":
+                self.set_state("degraded")
+        elif self.state == "degraded":
+            self.set_state("active")
+        # The periods this process lost (the CPU was elsewhere) pass for the robot too,
+        # under the command it holds: sim time stays on the wall clock the pilot keeps.
+        max_catch_up = max(0, self.cfg.sim.max_catch_up_ticks)
+        catch_up = min(missed, max_catch_up)
+        if missed > max_catch_up:
+            self.count("stalls")
+        if catch_up:
+            self.count("catch_up_ticks", catch_up)
+        for _ in range(1 + catch_up):
+            self.core.step(cmd)
+            self.steps += 1
 
     def _publish_events(self) -> None:
         if not self.core.events:
