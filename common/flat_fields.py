@@ -1,7 +1,7 @@
 """Each message's arrays as flat named numbers, for plots (``left_foot_z``, ``left_knee``,
 ``tau_left_m1``, ``right_heel_fz``, ``com_vx``, ...): the ``/plot/**`` channels of the
 recording (common/foxglove_view.py). Pure; names come from the robot model and the per-side
-and per-contact orders of common/messages.py.
+and per-contact orders of common/messages/indices.py.
 """
 
 from __future__ import annotations
