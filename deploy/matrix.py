@@ -76,7 +76,7 @@ def stop_overshoot(target: Any, t: Any, x: Any) -> float | None:
     was moving, after it stopped (None: the target never moves or the run ended before).
     ``target``: services.pilot.scenario.TargetTrajectory; ``t``, ``x``: per tick (CoM x
     relative to the start; the pilot places the target on the robot's first tick)."""
-    from deploy.report import past_stop
+    from deploy.metrics import past_stop
 
     moving = [i for i, seg in enumerate(target.scenario.segments) if seg.speed != 0.0]
     if not moving:
@@ -107,7 +107,7 @@ def run_lockstep(task: Task) -> dict[str, Any]:
 
     from common.config import load
     from deploy.closed_loop import dcm_error_rms, run_scenario
-    from deploy.report import _touchdown_sync
+    from deploy.metrics import touchdown_sync
     from services.pilot.scenario import TargetTrajectory, load_scenario
     from services.pilot.variety import draw_pilot
     from services.reference.config import ReferenceConfig
@@ -127,7 +127,7 @@ def run_lockstep(task: Task) -> dict[str, Any]:
     rcfg = load(ReferenceConfig, env={})
     com_x = np.asarray(res.trace.robot_com)[:, 0] - res.x0
     sag, front = dcm_error_rms(res, rcfg.omega_robot, rcfg.robot_model.lip_height)
-    sync = _touchdown_sync(res.events)
+    sync = touchdown_sync(res.events)
     dsps = pilot_dsps(res.events, res.dt)[1:]  # not the first, standing one
     end_t = res.fall_t if res.fell else len(res.trace.t) * res.dt
     before = [d for d in dsps if d[1] <= end_t]

@@ -39,7 +39,7 @@ def test_overshoot_of_a_backward_then_forward_scenario_is_forward() -> None:
 
 
 def test_the_report_finds_the_same_overshoot_from_the_recorded_segments() -> None:
-    from deploy.report import _stop_overshoot
+    from deploy.metrics import stop_overshoot
 
     class _Robot(dict):  # the two things the report reads of a Series: t and com_pos
         def __init__(self, t: np.ndarray, x: np.ndarray) -> None:
@@ -57,8 +57,8 @@ def test_the_report_finds_the_same_overshoot_from_the_recorded_segments() -> Non
         {"target_mps": 0.3, "t0": 3.0, "t1": 9.667, "target_x": 0.0},
         {"target_mps": 0.0, "t0": 9.667, "t1": None, "target_x": 2.0},
     ]
-    assert _stop_overshoot(segments, _Robot(t, x)) == pytest.approx(0.07, abs=1e-9)
-    assert _stop_overshoot(segments[:2], _Robot(t, x)) is None  # no segment after the stop
+    assert stop_overshoot(segments, _Robot(t, x)) == pytest.approx(0.07, abs=1e-9)
+    assert stop_overshoot(segments[:2], _Robot(t, x)) is None  # no segment after the stop
 
 
 def test_matrix_settings_are_split_per_service_and_a_malformed_one_fails_before_any_run(

@@ -3,7 +3,7 @@
 Each test runs real processes over real Zenoh and UDP on this machine, as
 `telelocomotion run --mode realtime` does (or, for the start-order tests, each service
 started by hand in a given order, as deploy/hosts/README.md does on two machines), and
-judges the run by its metrics.json (deploy/report.py), the figures a lab would read.
+judges the run by its metrics.json (deploy/metrics.py), the figures a lab would read.
 """
 
 from __future__ import annotations
