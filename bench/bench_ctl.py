@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from bench import Row, row
-from deploy.launcher import standing_stack
+from deploy.run import standing_stack
 from deploy.status import ctl_request
 
 CALLS = 200

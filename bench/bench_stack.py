@@ -17,8 +17,9 @@ import numpy as np
 from bench import Row
 from common.recording import load_by_kind
 from deploy.certs import make_certs
-from deploy.launcher import DEFAULT_PLACEMENT, run_stack
+from deploy.plan import DEFAULT_PLACEMENT
 from deploy.report import write_report
+from deploy.run import run_stack
 
 
 def _run(

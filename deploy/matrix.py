@@ -7,7 +7,7 @@ body, gait and seed; the reference gets the height and mass an operator would ty
 Modes (``--mode``):
 - ``lockstep``: the one-process closed loop (deploy/closed_loop.run_scenario, every core in
   the lockstep order, no Zenoh), one run per worker process (``--jobs``, one per core);
-- ``realtime``: the whole distributed stack (deploy/launcher.run_stack, every service its own
+- ``realtime``: the whole distributed stack (deploy/run.run_stack, every service its own
   process, paced by the wall clock), one run at a time; each run folder is kept under
   ``<out>/<scenario>-pilot<seed>/`` with its report.
 
@@ -164,8 +164,8 @@ def run_realtime(task: Task) -> dict[str, Any]:
     """One pilot x scenario with the whole distributed stack in realtime (the launcher's
     run_stack, every service its own process), the pilot's overrides as ``--set``s; the
     row from the run's metrics.json (the report's own figures)."""
-    from deploy.launcher import run_stack
     from deploy.report import write_report
+    from deploy.run import run_stack
     from services.pilot.scenario import TargetTrajectory, load_scenario
     from services.pilot.variety import draw_pilot
 
@@ -402,8 +402,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stand-after", type=float, default=0.5, help="run on after the end [s]")
     p.add_argument("--out", default="runs/matrix", help="folder for matrix.json / matrix.md")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    from deploy.launcher import DEFAULT_PLACEMENT, add_set_argument
+    from deploy.launcher import add_set_argument
     from deploy.placement import PLACEMENTS
+    from deploy.plan import DEFAULT_PLACEMENT
 
     p.add_argument(
         "--placement",

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from deploy.launcher import Plan
+    from deploy.plan import Plan
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "runs"

@@ -86,7 +86,7 @@ def test_the_progress_line_fits_80_columns(capsys) -> None:
     import numpy as np
 
     from common.messages import Health, RobotState
-    from deploy.launcher import _print_progress
+    from deploy.run import _print_progress
 
     health = {n: Health(service=n, state=s) for n, s in [
         ("hmi_gateway", "degraded"), ("reference", "active"), ("controller", "faulted"),

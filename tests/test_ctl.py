@@ -18,7 +18,7 @@ from common.config import TimingConfig
 from common.keys import Keys
 from common.runtime.client import control
 from common.runtime.session import open_session
-from deploy.launcher import standing_stack
+from deploy.run import standing_stack
 from deploy.status import ctl_request
 from services.controller.config import ControllerConfig
 from services.controller.node import ControllerNode

@@ -1,5 +1,6 @@
 """Per-service settings of `telelocomotion run | up`, the run record, the router subcommand,
-`--print-config`, and the launcher's wait for liveliness (deploy/settings.py, deploy/launcher.py).
+`--print-config`, and the launcher's wait for liveliness (deploy/settings.py, deploy/plan.py,
+deploy/launcher.py, deploy/stack.py).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pytest
 from common.config import dumps_toml, load, to_dict
 from deploy import settings as st
 from deploy.cli import main as cli_main
-from deploy.launcher import Plan, compose_env, plan_stack
+from deploy.plan import Plan, compose_env, plan_stack
 from deploy.run_folder import write_run_record
 from deploy.settings import SettingsError
 from deploy.stack import Stack, StartError, wait_for_liveliness, wait_tcp

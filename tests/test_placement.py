@@ -18,8 +18,8 @@ from common.messages import MotorCommand
 from common.runtime.client import Subscription
 from common.runtime.node import Node
 from common.runtime.session import open_session
-from deploy.launcher import compose_env, plan_stack
 from deploy.placement import PlacementError, place
+from deploy.plan import compose_env, plan_stack
 from deploy.settings import SettingsError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -147,7 +147,7 @@ def test_local_bus_hands_the_object_to_the_process_and_zenoh_carries_it_to_other
 # -- one program for every placement -----------------------------------------------------
 def _motor_commands(placement: str, out: Path) -> dict[int, list[float]]:
     from common.recording import read_records
-    from deploy.launcher import run_stack
+    from deploy.run import run_stack
 
     scenario = out.parent / "short-step-in-place.toml"
     text = (ROOT / "services/pilot/scenarios/step-in-place.toml").read_text()

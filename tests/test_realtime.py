@@ -22,8 +22,8 @@ from common.recording import load_by_kind
 from common.runtime.client import alive_services, control
 from common.runtime.node import Node
 from deploy.compose import load_compose
-from deploy.launcher import DEFAULT_PLACEMENT
 from deploy.placement import members_of, place
+from deploy.plan import DEFAULT_PLACEMENT
 from deploy.report import write_report
 from deploy.settings import apply as apply_settings
 from deploy.stack import Stack, free_port, wait_tcp
