@@ -12,11 +12,17 @@ Values from the environment and the command line are parsed as TOML values
 (``1.5``, ``true``, ``"text"``, ``["a", "b"]``), falling back to a bare string.
 An unknown key, a wrong type or a value outside a ``Literal`` raises ``ConfigError``
 naming the key, where it came from, and what is allowed.
+
+Each config dataclass checks its own values in ``__post_init__`` (``check_table``,
+``check``), so a config built in code is checked too: a ``Literal`` field outside its
+values, or a number outside its range, raises ``ConfigError`` naming the dotted key and
+the allowed values.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import tomllib
@@ -34,6 +40,81 @@ ENV_PREFIX = "TELE_"
 
 class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names key, source and allowed."""
+
+
+# ----------------------------------------------------------------------------------------
+# The checks of a config dataclass's __post_init__
+# ----------------------------------------------------------------------------------------
+POSITIVE = "> 0"  # a bound of check_table; the others are (low, high), None: unbounded
+Bound = str | tuple[float | None, float | None]
+
+
+def check(key: str, value: Any, ok: bool, allowed: str) -> None:
+    """ConfigError naming the dotted ``key``, its value and the ``allowed`` values unless ``ok``."""
+    if not ok:
+        raise ConfigError(f"{key} = {value!r}: allowed values: {allowed}")
+
+
+def check_table(
+    table: Any, prefix: str, sizes: Mapping[str, int] | None = None, **bounds: Bound
+) -> None:
+    """The checks of config dataclass ``table`` at dotted ``prefix`` (``"timing."``): every
+    ``Literal`` field holds one of its values; every field named in ``bounds`` is within
+    its bound, ``POSITIVE`` or an inclusive (low, high), each element of a list field, and
+    None (an optional left unset) passes; a list field named in ``sizes`` has that many."""
+    for name, choices in _literal_fields(type(table)):
+        value = getattr(table, name)
+        check(prefix + name, value, value in choices, _one_of(choices))
+    sizes = sizes or {}
+    for name in dict.fromkeys([*sizes, *bounds]):
+        value = getattr(table, name)
+        bound = bounds.get(name)
+        items = value if isinstance(value, list | tuple) else [value]
+        ok = all(v is None or bound is None or _within(v, bound) for v in items)
+        allowed = "" if bound is None else _bound_text(bound)
+        if name in sizes:
+            ok = ok and isinstance(value, list | tuple) and len(value) == sizes[name]
+            allowed = f"{sizes[name]} numbers" + (f", each {allowed}" if allowed else "")
+        check(prefix + name, value, ok, allowed)
+
+
+def check_order(table: Any, prefix: str, low: str, high: str) -> None:
+    """Field ``high`` of config dataclass ``table`` at least its field ``low`` (both set)."""
+    lo, hi = getattr(table, low), getattr(table, high)
+    if lo is not None and hi is not None:
+        check(prefix + high, hi, hi >= lo, f">= {prefix}{low} ({lo:g})")
+
+
+@functools.cache
+def _literal_fields(cls: type) -> tuple[tuple[str, tuple[Any, ...]], ...]:
+    hints = typing.get_type_hints(cls)
+    return tuple(
+        (f.name, get_args(hints[f.name]))
+        for f in dataclasses.fields(cls)
+        if get_origin(hints[f.name]) is Literal
+    )
+
+
+def _within(value: Any, bound: Bound) -> bool:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    if bound == POSITIVE:
+        return value > 0
+    lo, hi = bound
+    return (lo is None or value >= lo) and (hi is None or value <= hi)
+
+
+def _bound_text(bound: Bound) -> str:
+    if isinstance(bound, str):
+        return bound
+    lo, hi = bound
+    if hi is None:
+        return f">= {lo:g}"
+    return f"<= {hi:g}" if lo is None else f"{lo:g} to {hi:g}"
+
+
+def _one_of(choices: Sequence[Any]) -> str:
+    return ", ".join(repr(c) for c in choices)
 
 
 ZENOH_RUNTIME_ONE_THREAD = (
@@ -72,6 +153,9 @@ class ZenohConfig:
     certs: str = ""
     identity: str = ""
 
+    def __post_init__(self) -> None:
+        check_table(self, "zenoh.", connect_timeout_s=POSITIVE)
+
 
 @dataclass
 class TimingConfig:
@@ -102,6 +186,13 @@ class TimingConfig:
     # RLIMIT_RTPRIO that allows it; without, a log line and the normal policy.
     rt_priority: int = 0
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "timing.", dt=POSITIVE, lockstep_timeout_s=POSITIVE, stale_s=POSITIVE,
+            health_hz=POSITIVE, cpus=(0, None), cpu_dma_latency_us=(-1, None),
+            rt_priority=(0, 99),
+        )  # fmt: skip
+
 
 @dataclass
 class RobotConstants:
@@ -119,6 +210,14 @@ class RobotConstants:
     min_foot_width: float = 0.12
     max_foot_width: float = 0.40
     friction: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_table(
+            self, "robot_model.", mass=POSITIVE, lip_height=POSITIVE, thigh=POSITIVE,
+            shank=POSITIVE, max_step=POSITIVE, foot_width=POSITIVE, min_foot_width=POSITIVE,
+            friction=POSITIVE,
+        )  # fmt: skip
+        check_order(self, "robot_model.", "min_foot_width", "max_foot_width")
 
     def foot_width_limits(self, lo: float | None, hi: float | None) -> tuple[float, float]:
         """(min, max) lateral foot distance: a service's own override, else the robot's."""
@@ -139,12 +238,23 @@ class HumanConstants:
     joystick_base_separation: float = 1.525
     foot_width: float = 0.175
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "human.", mass=POSITIVE, lip_height=POSITIVE, contact_z=(0.0, None),
+            joystick_base_separation=POSITIVE, foot_width=POSITIVE,
+        )  # fmt: skip
+        # a foot between the two heights keeps its phase: the hysteresis needs contact <= swing
+        check_order(self, "human.", "contact_z", "swing_on_z")
+
 
 @dataclass
 class GaitConstants:
     t_ssp: float = 0.25
     t_dsp: float = 0.075
     z_cl: float = 0.06
+
+    def __post_init__(self) -> None:
+        check_table(self, "gait.", t_ssp=POSITIVE, t_dsp=(0.0, None), z_cl=POSITIVE)
 
 
 @dataclass
@@ -156,6 +266,9 @@ class RecordConfig:
     # 1 records everything; 0 turns the copies off. 10 (100 Hz) keeps ~30 samples per step
     # for the figures; 5 cost the full stack ~5 % of its real-time factor in deliveries.
     every: int = 10
+
+    def __post_init__(self) -> None:
+        check_table(self, "record.", every=(0, None))
 
 
 @dataclass
@@ -171,6 +284,9 @@ class ServiceConfig:
     human: HumanConstants = field(default_factory=HumanConstants)
     gait: GaitConstants = field(default_factory=GaitConstants)
     record: RecordConfig = field(default_factory=RecordConfig)
+
+    def __post_init__(self) -> None:
+        check_table(self, "", g=POSITIVE)
 
     @property
     def omega_robot(self) -> float:
@@ -322,8 +438,7 @@ def _coerce(value: Any, hint: Any, key: str, source: str) -> Any:
     if origin is Literal:
         if value not in args:
             raise ConfigError(
-                f"{key} ({source}): {value!r} is not allowed; allowed values: "
-                f"{', '.join(repr(a) for a in args)}"
+                f"{key} ({source}): {value!r} is not allowed; allowed values: {_one_of(args)}"
             )
         return value
     if origin in (types.UnionType, typing.Union):

@@ -74,6 +74,5 @@ def test_a_non_finite_result_holds_the_last_reference():
     "key", ["margin_s", "cop_heel_x", "cop_toe_x", "cop_inset_y", "polygon_margin"]
 )
 def test_a_negative_dsp_hold_value_is_refused(key):
-    cfg = load(ReferenceConfig, overrides=[f"dsp_hold.{key}=-0.01"], env={})
-    with pytest.raises(ValueError, match=f"dsp_hold.{key}"):
-        ReferenceCore(cfg)
+    with pytest.raises(ConfigError, match=rf"dsp_hold\.{key} = -0\.01: allowed values: >= 0"):
+        load(ReferenceConfig, overrides=[f"dsp_hold.{key}=-0.01"], env={})

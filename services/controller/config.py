@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from common.config import ServiceConfig
+from common.config import POSITIVE, ServiceConfig, check_order, check_table
 
 
 @dataclass
@@ -30,6 +30,13 @@ class TorsoGains:
     # projected onto what the loaded line feet can produce (balance.py, docs/controller.md).
     law: Literal["paper_pd", "cop_limited"] = "paper_pd"
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "torso.", {"kp_pos": 3, "kd_pos": 3, "kp_rot": 3, "kd_rot": 3},
+            kp_pos=(0, None), kd_pos=(0, None), kp_rot=(0, None), kd_rot=(0, None),
+            ff_gain=(0, None), max_pos_error=POSITIVE, max_rot_error=POSITIVE,
+        )  # fmt: skip
+
 
 @dataclass
 class BalanceConfig:
@@ -47,6 +54,14 @@ class BalanceConfig:
     lateral_weight: float = 1.0
     # A leg's toe-heel segment counts in the support polygon once its load ramp is past this.
     min_load: float = 0.5
+
+    def __post_init__(self) -> None:
+        check_table(
+            self, "balance.", margin_toe=(0, None), margin_heel=(0, None),
+            sagittal_force_share=(0, 1), frontal_force_share_ssp=(0, 1),
+            frontal_force_share_dsp=(0, 1), mu=POSITIVE, lateral_weight=POSITIVE,
+            min_load=(0, 1),
+        )  # fmt: skip
 
 
 @dataclass
@@ -68,6 +83,14 @@ class QPConfig:
     max_iter: int = 50
     tol: float = 1e-7
     fail_ticks: int = 10  # reuse the last solution this many ticks, then fault
+
+    def __post_init__(self) -> None:
+        check_table(
+            self, "qp.", {"axis_weights": 6, "axis_weights_ssp": 6}, w_wrench=POSITIVE,
+            w_du=(0, None), axis_weights=(0, None), axis_weights_ssp=(0, None), mu=POSITIVE,
+            fz_max=POSITIVE, motor_limit_fraction=(0, 1), max_iter=(1, None), tol=POSITIVE,
+            fail_ticks=(0, None),
+        )  # fmt: skip
 
 
 @dataclass
@@ -100,6 +123,17 @@ class SwingConfig:
     recovery_freeze_s: float = 0.8
     late_descent_speed: float = 0.3  # m/s, keep lowering the foot past s = 1 (late touchdown)
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "swing.", {"kp": 5, "kd": 5}, kp=(0, None), kd=(0, None),
+            ik_iterations=(0, None), ik_damping=(0, None), max_foothold_offset=POSITIVE,
+            max_step_length=POSITIVE, min_foot_width=POSITIVE, max_foot_width=POSITIVE,
+            touchdown_descent=(0, None), touchdown_speed=(0, None),
+            recovery_sagittal=(0, None), recovery_outward=(0, None),
+            recovery_inward=(0, None), recovery_freeze_s=(0, 1), late_descent_speed=(0, None),
+        )  # fmt: skip
+        check_order(self, "swing.", "min_foot_width", "max_foot_width")
+
 
 @dataclass
 class StanceConfig:
@@ -110,6 +144,9 @@ class StanceConfig:
     # -J^T f ignores the leg's own weight; the leg's bias forces (mj_rne) put it back
     # (measured: without it the standing CoM sits 6 mm high and 20 mm forward).
     gravity_compensation: bool = True
+
+    def __post_init__(self) -> None:
+        check_table(self, "stance.", {"kp": 5, "kd": 5}, kp=(0, None), kd=(0, None))
 
 
 @dataclass
@@ -135,6 +172,13 @@ class BlendConfig:
     # one waits): 0 = at or below its touchdown height (docs/controller.md, "Landing")
     landing_lift: float = 0.0  # m
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "blend.", width=POSITIVE, duration=POSITIVE, landing_force=(0, None),
+            landing_press=(0, None), landing_sink_speed=(0, None), landing_timeout=(0, None),
+            landing_lift=(0, None),
+        )  # fmt: skip
+
 
 @dataclass
 class ContactConfig:
@@ -144,6 +188,12 @@ class ContactConfig:
     early_touchdown_s: float = 0.5  # a measured contact after this fraction of SSP ends it early
     late_timeout_s: float = 0.15  # Reference ended the step, no contact yet: end it anyway
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "contact.", touchdown_force=POSITIVE, early_touchdown_s=(0, 1),
+            late_timeout_s=(0, None),
+        )  # fmt: skip
+
 
 @dataclass
 class SafetyConfig:
@@ -151,6 +201,9 @@ class SafetyConfig:
 
     damping_kd: float = 1.0  # N m s/rad at the motor output (sim applies it in DAMPING mode)
     max_tilt: float = 0.8  # rad of torso tilt beyond which the controller declares a fall
+
+    def __post_init__(self) -> None:
+        check_table(self, "safety.", damping_kd=(0, None), max_tilt=POSITIVE)
 
 
 @dataclass
@@ -165,6 +218,9 @@ class NodeSettings:
     reference_timeout_s: float = 2.0
     state_timeout_s: float = 0.05  # realtime: no new RobotState within this -> count "late"
 
+    def __post_init__(self) -> None:
+        check_table(self, "node.", reference_timeout_s=POSITIVE, state_timeout_s=POSITIVE)
+
 
 @dataclass
 class ControllerConfig(ServiceConfig):
@@ -178,3 +234,7 @@ class ControllerConfig(ServiceConfig):
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     node: NodeSettings = field(default_factory=NodeSettings)
     com_height: float = 0.0  # desired CoM height when standing; 0 = from the stand keyframe
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_table(self, "", com_height=(0, None))

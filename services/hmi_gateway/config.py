@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from common.config import ConfigError, ServiceConfig
+from common.config import POSITIVE, ServiceConfig, check, check_table
 
 
 @dataclass
@@ -17,6 +17,9 @@ class UdpConfig:
     allow: list[str] = field(default_factory=lambda: ["127.0.0.1"])
     recv_timeout_s: float = 0.005  # how often the loop looks at control/events when idle
 
+    def __post_init__(self) -> None:
+        check_table(self, "udp.", bind_port=(0, 65535), recv_timeout_s=POSITIVE)
+
 
 @dataclass
 class CodecConfig:
@@ -24,6 +27,9 @@ class CodecConfig:
     # tello-hmi outbound checksum: "clean" = a 49th byte; "legacy" = the lab code's quirk
     # (sum of bytes 0-43 added into byte 44).
     checksum: Literal["clean", "legacy"] = "clean"
+
+    def __post_init__(self) -> None:
+        check_table(self, "codec.")
 
 
 @dataclass
@@ -50,6 +56,14 @@ class RangeConfig:
     dsp_trigger: float = 1.0e6
     time_max: float = 1.0e7  # cRIO time [s] must be in [0, time_max]
 
+    def __post_init__(self) -> None:
+        # the limits have no bound: one below zero refuses every value, which tests use
+        check_table(
+            self, "ranges.",
+            {"com_pos": 2, "com_vel": 2, "cop": 2, "torso_rpy": 3, "foot_pos": 3,
+             "foot_vel": 3, "wrench": 6},
+        )  # fmt: skip
+
 
 @dataclass
 class HapticLimits:
@@ -60,6 +74,18 @@ class HapticLimits:
     stale_s: float = 0.05  # HapticCommand or RobotState older than this -> ramp to zero
     ramp_s: float = 0.1  # the force reaches zero within this once in doubt
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "haptic.", {"max_force": 2}, max_force=(0, None), slew_rate=POSITIVE,
+            stale_s=POSITIVE, ramp_s=POSITIVE,
+        )  # fmt: skip
+        # The ramp to zero happens at the slew rate, so the slew rate must be fast enough
+        # to bring the largest allowed force to zero within ramp_s.
+        top = max(self.max_force)
+        check("haptic.slew_rate", self.slew_rate, self.slew_rate * self.ramp_s >= top,
+              f">= {top / self.ramp_s:g} (to ramp {top:g} N to zero in haptic.ramp_s "
+              f"{self.ramp_s:g} s)")  # fmt: skip
+
 
 @dataclass
 class LinkConfig:
@@ -67,6 +93,9 @@ class LinkConfig:
     # In lockstep the gateway waits for the pilot after each reply; a gap longer than the
     # lockstep timeout there is the fault (see docs/protocol.md).
     shutdown_serve_s: float = 0.12  # on stop: keep answering (ramping to 0) for this long
+
+    def __post_init__(self) -> None:
+        check_table(self, "link.", timeout_s=POSITIVE, shutdown_serve_s=(0, None))
 
 
 @dataclass
@@ -76,25 +105,3 @@ class HmiGatewayConfig(ServiceConfig):
     ranges: RangeConfig = field(default_factory=RangeConfig)
     haptic: HapticLimits = field(default_factory=HapticLimits)
     link: LinkConfig = field(default_factory=LinkConfig)
-
-    def __post_init__(self) -> None:
-        h = self.haptic
-        if len(h.max_force) != 2 or min(h.max_force) < 0:
-            raise ConfigError(f"haptic.max_force: two limits >= 0 expected, got {h.max_force}")
-        if h.ramp_s <= 0 or h.stale_s <= 0:
-            raise ConfigError("haptic.ramp_s and haptic.stale_s must be > 0")
-        # The ramp to zero happens at the slew rate, so the slew rate must be fast enough
-        # to bring the largest allowed force to zero within ramp_s.
-        if h.slew_rate * h.ramp_s < max(h.max_force):
-            raise ConfigError(
-                f"haptic.slew_rate {h.slew_rate} N/s cannot ramp {max(h.max_force)} N to zero "
-                f"in haptic.ramp_s {h.ramp_s} s; allowed: slew_rate >= "
-                f"{max(h.max_force) / h.ramp_s:g}"
-            )
-        r = self.ranges
-        for name, n in (
-            ("com_pos", 2), ("com_vel", 2), ("cop", 2), ("torso_rpy", 3),
-            ("foot_pos", 3), ("foot_vel", 3), ("wrench", 6),
-        ):  # fmt: skip
-            if len(getattr(r, name)) != n:
-                raise ConfigError(f"ranges.{name}: {n} limits expected")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from common.config import ServiceConfig
+from common.config import POSITIVE, ServiceConfig, check_table
 
 
 @dataclass
@@ -18,16 +18,25 @@ class PilotUdpConfig:
     # duplicate of its last packet with the same reply); realtime never waits.
     resend_s: float = 0.5
 
+    def __post_init__(self) -> None:
+        check_table(self, "udp.", gateway_port=(0, 65535), bind_port=(0, 65535), resend_s=POSITIVE)
+
 
 @dataclass
 class PilotCodecConfig:
     name: Literal["tele-v1", "tello-hmi"] = "tele-v1"
     checksum: Literal["clean", "legacy"] = "clean"  # tello-hmi reply variant
 
+    def __post_init__(self) -> None:
+        check_table(self, "codec.")
+
 
 @dataclass
 class PilotGaitConfig:
-    """Overrides of the scenario's [gait] (None: the scenario's value); docs/pilot.md."""
+    """Overrides of the scenario's [gait] (None: the scenario's value); docs/pilot.md.
+
+    Their ranges are checked where they meet the scenario's (services/pilot/resolve.py,
+    ``RANGES``), so that the error names the file, variable or override each came from."""
 
     stepping: bool | None = None
     t_ssp: float | None = None  # s, 0.22-0.35
@@ -49,10 +58,14 @@ class PilotRunConfig:
     start_wait_s: float = 0.1  # without a robot, place the target after this
     gait: PilotGaitConfig = field(default_factory=PilotGaitConfig)
 
+    def __post_init__(self) -> None:
+        check_table(self, "pilot.", start_wait_s=(0, None))
+
 
 @dataclass
 class BodyConfig:
-    """The human model beyond DESIGN's constants (docs/pilot.md gives the sources)."""
+    """The human model beyond DESIGN's constants (docs/pilot.md gives the sources); the
+    ranges, like the gait's, in services/pilot/resolve.py."""
 
     lateral_gain: float = 1.0  # multiplies the LQR foot-placement gain (stable 0.75-1.25)
     placement_noise: float = 0.005

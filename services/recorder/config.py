@@ -1,8 +1,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
-from common.config import ServiceConfig
+from common.config import POSITIVE, ServiceConfig, check_table
 
 
 @dataclass
@@ -11,7 +12,7 @@ class RecorderTable:
     # The 1 kHz streams arrive as the publishers' recording copies (tele/{robot}/rec/**,
     # one in `record.every` ticks, set in every service's config); events and health whole.
     chunk_kib: int = 256  # a killed recorder loses at most one chunk
-    compression: str = "zstd"
+    compression: Literal["zstd", "lz4", "none"] = "zstd"
     # Foxglove channels next to the recorded messages (/tf, /scene, /robot_model, /plot/**,
     # common/foxglove_view.py); false records the messages only
     foxglove: bool = True
@@ -23,6 +24,9 @@ class RecorderTable:
     # /tf and /scene at most this often (sim time; 0: with every RobotState); the /plot/**
     # fields follow record.every
     scene_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        check_table(self, "recorder.", chunk_kib=POSITIVE, scene_hz=(0, None))
 
     def foxglove_now(self, mode: str) -> bool:
         """Whether a recorder in timing.mode ``mode`` writes the Foxglove channels."""

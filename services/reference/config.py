@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from common.config import ConfigError, ServiceConfig
+from common.config import POSITIVE, ServiceConfig, check, check_order, check_table
 
 
 @dataclass
@@ -15,6 +15,9 @@ class PhaseDetectionConfig:
     swing_on_z: float | None = None  # None: human.swing_on_z (7 mm)
     contact_z: float | None = None  # None: human.contact_z (4 mm)
     ground_z: float = 0.0  # foot z on the ground in the HMI frame
+
+    def __post_init__(self) -> None:
+        check_table(self, "phase.", swing_on_z=POSITIVE, contact_z=POSITIVE)
 
 
 @dataclass
@@ -33,6 +36,16 @@ class StepTimingConfig:
     z_cl_min: float = 0.01
     z_cl_max: float = 0.3
     dsp_filter: float = 0.5  # weight of the newest measured DSP in its running estimate
+
+    def __post_init__(self) -> None:
+        check_table(
+            self, "step_timing.", refit_every=(1, None), min_samples=(1, None),
+            lm_iterations=(0, None), lm_lambda0=POSITIVE, prior_weight_t=(0, None),
+            prior_weight_z=(0, None), t_ssp_min=POSITIVE, z_cl_min=POSITIVE, dsp_filter=(0, 1),
+        )  # fmt: skip
+        for low, high in (("min_samples", "max_samples"), ("t_ssp_min", "t_ssp_max"),
+                          ("z_cl_min", "z_cl_max")):  # fmt: skip
+            check_order(self, "step_timing.", low, high)
 
 
 @dataclass
@@ -58,6 +71,16 @@ class BilateralConfig:
     # the same under scaling.velocity = "dcm", different under "kinematic" (docs/reference.md)
     compare_to: Literal["pilot", "reference"] = "reference"
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "bilateral.", k_sagittal=(0, None), k_frontal=(0, None),
+            haptic_gain_sagittal=(0, None), haptic_gain_frontal=(0, None),
+            haptic_limit_x=(0, None), haptic_limit_y=(0, None),
+        )  # fmt: skip
+        for key in ("haptic_sign_x", "haptic_sign_y"):
+            value = getattr(self, key)
+            check(f"bilateral.{key}", value, value in (-1.0, 1.0), "-1.0, 1.0")
+
 
 @dataclass
 class ScalingConfig:
@@ -66,6 +89,9 @@ class ScalingConfig:
     origin_from_robot: bool = True  # latch the world origin at the first RobotState
     origin_x: float = 0.0  # used until then (or always, if not origin_from_robot)
     origin_y: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_table(self, "scaling.")
 
 
 @dataclass
@@ -106,16 +132,16 @@ class FootholdConfig:
     dsp_ratio_max_s: float = 0.2  # s: a longer DSP is a held one, not counted
 
     def __post_init__(self) -> None:
+        check_table(
+            self, "foothold.", max_step=POSITIVE, lateral_gain=(0, None),
+            max_next_dcm=(0, None), max_overstep=(0, None), min_width=POSITIVE,
+            max_width=POSITIVE, dsp_ratio_window=(1, None), dsp_ratio_min_speed=(0, None),
+            dsp_ratio_max_s=POSITIVE,
+        )  # fmt: skip
+        check_order(self, "foothold.", "min_width", "max_width")
         lo, hi = self.dsp_ratio_bounds
-        if not 0.0 < lo <= 1.0 <= hi:
-            raise ConfigError(
-                f"foothold.dsp_ratio_bounds = {self.dsp_ratio_bounds!r}: allowed values: "
-                "(lo, hi) with 0 < lo <= 1 <= hi"
-            )
-        if self.dsp_ratio_window < 1:
-            raise ConfigError(
-                f"foothold.dsp_ratio_window = {self.dsp_ratio_window!r}: allowed values: >= 1"
-            )
+        check("foothold.dsp_ratio_bounds", self.dsp_ratio_bounds, 0.0 < lo <= 1.0 <= hi,
+              "(lo, hi) with 0 < lo <= 1 <= hi")  # fmt: skip
 
 
 @dataclass
@@ -132,6 +158,13 @@ class StandstillConfig:
     settle_in_place_speed: float = 0.05
     # a pilot lateral CoM step larger than this in one sample is a glitch: blended out
     pilot_jump_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        check_table(
+            self, "standstill.", stale_timeout_s=POSITIVE, resume_blend_s=(0, None),
+            resume_ramp_s=(0, None), rest_tolerance=POSITIVE, settle_in_place_speed=(0, None),
+            pilot_jump_m=POSITIVE,
+        )  # fmt: skip
 
 
 @dataclass
@@ -184,6 +217,14 @@ class DspHoldConfig:
     early_margin: float = 0.0
     early_min_s: float = 0.03
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "dsp_hold.", margin_s=(0, None), cop_heel_x=(0, None), cop_toe_x=(0, None),
+            cop_inset_y=(0, None), polygon_margin=(0, None), polygon_band=(0, 1),
+            foot_half_length=POSITIVE, capture_outside=(0, None), early_margin=(0, None),
+            early_min_s=(0, None),
+        )  # fmt: skip
+
 
 @dataclass
 class EngageConfig:
@@ -209,10 +250,10 @@ class EngageConfig:
     require_robot: bool = True
 
     def __post_init__(self) -> None:
-        for key in ("min_dsp_s", "max_pilot_speed", "max_pilot_lateral_speed", "ramp_s", "blend_s"):
-            value = getattr(self, key)
-            if not value >= 0.0:
-                raise ConfigError(f"engage.{key} = {value!r}: allowed values: >= 0")
+        check_table(
+            self, "engage.", min_dsp_s=(0, None), max_pilot_speed=(0, None),
+            max_pilot_lateral_speed=(0, None), ramp_s=(0, None), blend_s=(0, None),
+        )  # fmt: skip
 
 
 @dataclass
@@ -220,6 +261,9 @@ class LockstepConfig:
     # the first HumanState may take a while (the pilot starts last): wait this long for
     # it, then treat the pilot as lost (timing.lockstep_timeout_s applies afterwards)
     startup_timeout_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        check_table(self, "lockstep.", startup_timeout_s=POSITIVE)
 
 
 @dataclass

@@ -25,7 +25,7 @@ from common.messages import (
 )
 
 from .bilateral import BilateralLaw, saturate
-from .config import DspHoldConfig, ReferenceConfig
+from .config import ReferenceConfig
 from .engagement import DISENGAGING, Engagement
 from .foothold import FootholdPlanner
 from .frontal import FrontalReference
@@ -61,7 +61,6 @@ class ReferenceCore:
         )
         self.gait = GaitEstimator(cfg, self.swing_on_z, self.contact_z)
         dh = cfg.dsp_hold
-        _check_dsp_hold(dh)
         self.hwr = HumanWalkingReference(
             self.omega_h, self.gait.nominal_ssp, self.gait.nominal_dsp, dh.cop_heel_x, dh.cop_toe_x
         )
@@ -467,11 +466,3 @@ class ReferenceCore:
         return self.stamps.hold_last(
             tick, t, at_rest, lambda: self.standby.output(self, tick, t).reference
         )
-
-
-def _check_dsp_hold(dh: DspHoldConfig) -> None:
-    """Refuse a `dsp_hold` table whose held CoP range would not be a range."""
-    for key in ("margin_s", "cop_heel_x", "cop_toe_x", "cop_inset_y", "polygon_margin"):
-        value = getattr(dh, key)
-        if value < 0.0:
-            raise ValueError(f"dsp_hold.{key} = {value!r}: allowed values: >= 0")

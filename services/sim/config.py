@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from common.config import ConfigError, ServiceConfig
+from common.config import POSITIVE, ServiceConfig, check, check_table
 
 
 @dataclass
@@ -21,6 +21,9 @@ class FallConfig:
     max_tilt: float = 1.0
     # Any geom other than the toe/heel spheres touching the floor (knee, torso, hip...).
     non_foot_contact: bool = True
+
+    def __post_init__(self) -> None:
+        check_table(self, "sim.fall.", min_torso_height=(0, None), max_tilt=POSITIVE)
 
 
 @dataclass
@@ -36,18 +39,17 @@ class PushConfig:
     schedule: list[list[float]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        check_table(
+            self, "sim.push.", {"force": 3}, duration=POSITIVE, max_force=POSITIVE,
+            max_duration=POSITIVE,
+        )  # fmt: skip
         for i, item in enumerate(self.schedule):
+            key = f"sim.push.schedule[{i}]"
             ok = isinstance(item, list) and len(item) == 5
-            if not ok or not all(isinstance(v, int | float) and math.isfinite(v) for v in item):
-                raise ConfigError(
-                    f"sim.push.schedule[{i}] = {item!r}: allowed values: "
-                    "[t, fx, fy, fz, duration] (5 finite numbers)"
-                )
-            if not (item[0] >= 0.0 and 0.0 < item[4] <= self.max_duration):
-                raise ConfigError(
-                    f"sim.push.schedule[{i}] = {item!r}: allowed: t >= 0, "
-                    f"0 < duration <= {self.max_duration}"
-                )
+            ok = ok and all(isinstance(v, int | float) and math.isfinite(v) for v in item)
+            check(key, item, ok, "[t, fx, fy, fz, duration] (5 finite numbers)")
+            check(key, item, item[0] >= 0.0 and 0.0 < item[4] <= self.max_duration,
+                  f"t >= 0, 0 < duration <= {self.max_duration:g}")  # fmt: skip
 
 
 @dataclass
@@ -67,6 +69,12 @@ class SimSettings:
     start_paused: bool = False
     fall: FallConfig = field(default_factory=FallConfig)
     push: PushConfig = field(default_factory=PushConfig)
+
+    def __post_init__(self) -> None:
+        check_table(
+            self, "sim.", max_ticks=(0, None), estop_damping=(0, None),
+            stale_damping=(0, None), stale_command_s=POSITIVE, max_catch_up_ticks=(0, None),
+        )  # fmt: skip
 
 
 @dataclass
