@@ -24,6 +24,7 @@ from typing import Any
 from common import config as config_mod
 from common.config import ServiceConfig
 from common.local_bus import LocalBus
+from common.toml_writer import dumps_toml
 
 log = logging.getLogger("telelocomotion.process")
 
@@ -65,9 +66,7 @@ def run_process(members: Sequence[Member]) -> int:
     if any(args.print_config for args in parsed):
         for m, cfg in zip(members, cfgs, strict=True):
             sys.stdout.write(
-                config_mod.dumps_toml(
-                    config_mod.to_dict(cfg), header=f"resolved config of {m.service}"
-                )
+                dumps_toml(config_mod.to_dict(cfg), header=f"resolved config of {m.service}")
             )
         return 0
     timing = cfgs[0].timing  # one process, one placement and policy: the first member's

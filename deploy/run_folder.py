@@ -70,7 +70,8 @@ def write_run_record(
     **extra: Any,
 ) -> None:
     """``config/<service>.toml`` (each service's resolved config) and ``run.json``."""
-    from common.config import dumps_toml, to_dict
+    from common.config import to_dict
+    from common.toml_writer import dumps_toml
 
     cfg_dir = out / "config"
     cfg_dir.mkdir(parents=True, exist_ok=True)

@@ -94,7 +94,7 @@ def parse_set(item: str, source: str | None = None) -> tuple[str, str]:
 
 def read_settings_file(path: str | Path) -> list[tuple[str, str]]:
     """A TOML file of one table per service, as (SERVICE, ``KEY=VALUE``) in file order."""
-    from common.config import flatten_overrides
+    from common.toml_writer import flatten_overrides
 
     path = Path(path)
     try:

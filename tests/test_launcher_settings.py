@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from common.config import dumps_toml, load, to_dict
+from common.config import load, to_dict
+from common.toml_writer import dumps_toml
 from deploy import settings as st
 from deploy.cli import main as cli_main
 from deploy.plan import Plan, compose_env, plan_stack
