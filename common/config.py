@@ -12,11 +12,17 @@ Values from the environment and the command line are parsed as TOML values
 (``1.5``, ``true``, ``"text"``, ``["a", "b"]``), falling back to a bare string.
 An unknown key, a wrong type or a value outside a ``Literal`` raises ``ConfigError``
 naming the key, where it came from, and what is allowed.
+
+Each config dataclass checks its own values in ``__post_init__`` (``check_table``,
+``check``), so a config built in code is checked too: a ``Literal`` field outside its
+values, or a number outside its range, raises ``ConfigError`` naming the dotted key and
+the allowed values.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import tomllib
@@ -34,6 +40,81 @@ ENV_PREFIX = "TELE_"
 
 class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names key, source and allowed."""
+
+
+# ----------------------------------------------------------------------------------------
+# The checks of a config dataclass's __post_init__
+# ----------------------------------------------------------------------------------------
+POSITIVE = "> 0"  # a bound of check_table; the others are (low, high), None: unbounded
+Bound = str | tuple[float | None, float | None]
+
+
+def check(key: str, value: Any, ok: bool, allowed: str) -> None:
+    """ConfigError naming the dotted ``key``, its value and the ``allowed`` values unless ``ok``."""
+    if not ok:
+        raise ConfigError(f"{key} = {value!r}: allowed values: {allowed}")
+
+
+def check_table(
+    table: Any, prefix: str, sizes: Mapping[str, int] | None = None, **bounds: Bound
+) -> None:
+    """The checks of config dataclass ``table`` at dotted ``prefix`` (``"timing."``): every
+    ``Literal`` field holds one of its values; every field named in ``bounds`` is within
+    its bound, ``POSITIVE`` or an inclusive (low, high), each element of a list field, and
+    None (an optional left unset) passes; a list field named in ``sizes`` has that many."""
+    for name, choices in _literal_fields(type(table)):
+        value = getattr(table, name)
+        check(prefix + name, value, value in choices, _one_of(choices))
+    sizes = sizes or {}
+    for name in dict.fromkeys([*sizes, *bounds]):
+        value = getattr(table, name)
+        bound = bounds.get(name)
+        items = value if isinstance(value, list | tuple) else [value]
+        ok = all(v is None or bound is None or _within(v, bound) for v in items)
+        allowed = "" if bound is None else _bound_text(bound)
+        if name in sizes:
+            ok = ok and isinstance(value, list | tuple) and len(value) == sizes[name]
+            allowed = f"{sizes[name]} numbers" + (f", each {allowed}" if allowed else "")
+        check(prefix + name, value, ok, allowed)
+
+
+def check_order(table: Any, prefix: str, low: str, high: str) -> None:
+    """Field ``high`` of config dataclass ``table`` at least its field ``low`` (both set)."""
+    lo, hi = getattr(table, low), getattr(table, high)
+    if lo is not None and hi is not None:
+        check(prefix + high, hi, hi >= lo, f">= {prefix}{low} ({lo:g})")
+
+
+@functools.cache
+def _literal_fields(cls: type) -> tuple[tuple[str, tuple[Any, ...]], ...]:
+    hints = typing.get_type_hints(cls)
+    return tuple(
+        (f.name, get_args(hints[f.name]))
+        for f in dataclasses.fields(cls)
+        if get_origin(hints[f.name]) is Literal
+    )
+
+
+def _within(value: Any, bound: Bound) -> bool:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    if bound == POSITIVE:
+        return value > 0
+    lo, hi = bound
+    return (lo is None or value >= lo) and (hi is None or value <= hi)
+
+
+def _bound_text(bound: Bound) -> str:
+    if isinstance(bound, str):
+        return bound
+    lo, hi = bound
+    if hi is None:
+        return f">= {lo:g}"
+    return f"<= {hi:g}" if lo is None else f"{lo:g} to {hi:g}"
+
+
+def _one_of(choices: Sequence[Any]) -> str:
+    return ", ".join(repr(c) for c in choices)
 
 
 ZENOH_RUNTIME_ONE_THREAD = (
@@ -72,6 +153,9 @@ class ZenohConfig:
     certs: str = ""
     identity: str = ""
 
+    def __post_init__(self) -> None:
+        check_table(self, "zenoh.", connect_timeout_s=POSITIVE)
+
 
 @dataclass
 class TimingConfig:
@@ -102,6 +186,13 @@ class TimingConfig:
     # RLIMIT_RTPRIO that allows it; without, a log line and the normal policy.
     rt_priority: int = 0
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "timing.", dt=POSITIVE, lockstep_timeout_s=POSITIVE, stale_s=POSITIVE,
+            health_hz=POSITIVE, cpus=(0, None), cpu_dma_latency_us=(-1, None),
+            rt_priority=(0, 99),
+        )  # fmt: skip
+
 
 @dataclass
 class RobotConstants:
@@ -119,6 +210,14 @@ class RobotConstants:
     min_foot_width: float = 0.12
     max_foot_width: float = 0.40
     friction: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_table(
+            self, "robot_model.", mass=POSITIVE, lip_height=POSITIVE, thigh=POSITIVE,
+            shank=POSITIVE, max_step=POSITIVE, foot_width=POSITIVE, min_foot_width=POSITIVE,
+            friction=POSITIVE,
+        )  # fmt: skip
+        check_order(self, "robot_model.", "min_foot_width", "max_foot_width")
 
     def foot_width_limits(self, lo: float | None, hi: float | None) -> tuple[float, float]:
         """(min, max) lateral foot distance: a service's own override, else the robot's."""
@@ -139,12 +238,23 @@ class HumanConstants:
     joystick_base_separation: float = 1.525
     foot_width: float = 0.175
 
+    def __post_init__(self) -> None:
+        check_table(
+            self, "human.", mass=POSITIVE, lip_height=POSITIVE, contact_z=(0.0, None),
+            joystick_base_separation=POSITIVE, foot_width=POSITIVE,
+        )  # fmt: skip
+        # a foot between the two heights keeps its phase: the hysteresis needs contact <= swing
+        check_order(self, "human.", "contact_z", "swing_on_z")
+
 
 @dataclass
 class GaitConstants:
     t_ssp: float = 0.25
     t_dsp: float = 0.075
     z_cl: float = 0.06
+
+    def __post_init__(self) -> None:
+        check_table(self, "gait.", t_ssp=POSITIVE, t_dsp=(0.0, None), z_cl=POSITIVE)
 
 
 @dataclass
@@ -156,6 +266,9 @@ class RecordConfig:
     # 1 records everything; 0 turns the copies off. 10 (100 Hz) keeps ~30 samples per step
     # for the figures; 5 cost the full stack ~5 % of its real-time factor in deliveries.
     every: int = 10
+
+    def __post_init__(self) -> None:
+        check_table(self, "record.", every=(0, None))
 
 
 @dataclass
@@ -171,6 +284,9 @@ class ServiceConfig:
     human: HumanConstants = field(default_factory=HumanConstants)
     gait: GaitConstants = field(default_factory=GaitConstants)
     record: RecordConfig = field(default_factory=RecordConfig)
+
+    def __post_init__(self) -> None:
+        check_table(self, "", g=POSITIVE)
 
     @property
     def omega_robot(self) -> float:
@@ -322,8 +438,7 @@ def _coerce(value: Any, hint: Any, key: str, source: str) -> Any:
     if origin is Literal:
         if value not in args:
             raise ConfigError(
-                f"{key} ({source}): {value!r} is not allowed; allowed values: "
-                f"{', '.join(repr(a) for a in args)}"
+                f"{key} ({source}): {value!r} is not allowed; allowed values: {_one_of(args)}"
             )
         return value
     if origin in (types.UnionType, typing.Union):
@@ -370,81 +485,3 @@ def _coerce(value: Any, hint: Any, key: str, source: str) -> Any:
 def to_dict(cfg: Any) -> dict[str, Any]:
     """The config as plain data (for reports and `--print-config`)."""
     return dataclasses.asdict(cfg)
-
-
-# ----------------------------------------------------------------------------------------
-# Writing TOML (`--print-config`, the run folder's config/<service>.toml)
-# ----------------------------------------------------------------------------------------
-def toml_value(value: Any) -> str:
-    """``value`` as a TOML value literal (what ``--set key=VALUE`` and files accept)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
-    if isinstance(value, str):
-        out = ['"']
-        for ch in value:
-            if ch in '"\\':
-                out.append("\\" + ch)
-            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-                out.append(f"\\u{ord(ch):04x}")
-            else:
-                out.append(ch)
-        out.append('"')
-        return "".join(out)
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    if isinstance(value, Mapping):
-        return "{" + ", ".join(f"{_toml_key(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
-    raise TypeError(f"cannot write {value!r} as a TOML value")
-
-
-def _toml_key(key: str) -> str:
-    if key and all(c.isalnum() or c in "_-" for c in key):
-        return key
-    return toml_value(key)
-
-
-def dumps_toml(data: Mapping[str, Any], header: str = "") -> str:
-    """Nested mappings as a TOML document: scalars first, then one ``[table]`` per level.
-
-    ``None`` (an unset optional key) has no TOML form: it is written as a comment, and
-    loading the document leaves that key at its default (None).
-    """
-    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
-
-    def emit(table: Mapping[str, Any], path: tuple[str, ...]) -> None:
-        scalars = [(k, v) for k, v in table.items() if not isinstance(v, Mapping)]
-        tables = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]
-        if path and (scalars or not tables):
-            if lines:
-                lines.append("")
-            lines.append(f"[{'.'.join(_toml_key(p) for p in path)}]")
-        for key, value in scalars:
-            if value is None:
-                lines.append(f"# {_toml_key(key)} = (unset)")
-            else:
-                lines.append(f"{_toml_key(key)} = {toml_value(value)}")
-        for key, value in tables:
-            emit(value, (*path, key))
-
-    emit(data, ())
-    return "\n".join(lines) + "\n"
-
-
-def flatten_overrides(table: Mapping[str, Any], prefix: str = "") -> list[str]:
-    """A (parsed) TOML table as ``key.sub=VALUE`` overrides, in the order of the table."""
-    out: list[str] = []
-    for key, value in table.items():
-        dotted = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            out += flatten_overrides(value, f"{dotted}.")
-        else:
-            out.append(f"{dotted}={toml_value(value)}")
-    return out

@@ -7,7 +7,7 @@ body, gait and seed; the reference gets the height and mass an operator would ty
 Modes (``--mode``):
 - ``lockstep``: the one-process closed loop (deploy/closed_loop.run_scenario, every core in
   the lockstep order, no Zenoh), one run per worker process (``--jobs``, one per core);
-- ``realtime``: the whole distributed stack (deploy/launcher.run_stack, every service its own
+- ``realtime``: the whole distributed stack (deploy/run.run_stack, every service its own
   process, paced by the wall clock), one run at a time; each run folder is kept under
   ``<out>/<scenario>-pilot<seed>/`` with its report.
 
@@ -76,7 +76,7 @@ def stop_overshoot(target: Any, t: Any, x: Any) -> float | None:
     was moving, after it stopped (None: the target never moves or the run ended before).
     ``target``: services.pilot.scenario.TargetTrajectory; ``t``, ``x``: per tick (CoM x
     relative to the start; the pilot places the target on the robot's first tick)."""
-    from deploy.report import past_stop
+    from deploy.metrics import past_stop
 
     moving = [i for i, seg in enumerate(target.scenario.segments) if seg.speed != 0.0]
     if not moving:
@@ -107,7 +107,7 @@ def run_lockstep(task: Task) -> dict[str, Any]:
 
     from common.config import load
     from deploy.closed_loop import dcm_error_rms, run_scenario
-    from deploy.report import _touchdown_sync
+    from deploy.metrics import touchdown_sync
     from services.pilot.scenario import TargetTrajectory, load_scenario
     from services.pilot.variety import draw_pilot
     from services.reference.config import ReferenceConfig
@@ -127,7 +127,7 @@ def run_lockstep(task: Task) -> dict[str, Any]:
     rcfg = load(ReferenceConfig, env={})
     com_x = np.asarray(res.trace.robot_com)[:, 0] - res.x0
     sag, front = dcm_error_rms(res, rcfg.omega_robot, rcfg.robot_model.lip_height)
-    sync = _touchdown_sync(res.events)
+    sync = touchdown_sync(res.events)
     dsps = pilot_dsps(res.events, res.dt)[1:]  # not the first, standing one
     end_t = res.fall_t if res.fell else len(res.trace.t) * res.dt
     before = [d for d in dsps if d[1] <= end_t]
@@ -164,8 +164,8 @@ def run_realtime(task: Task) -> dict[str, Any]:
     """One pilot x scenario with the whole distributed stack in realtime (the launcher's
     run_stack, every service its own process), the pilot's overrides as ``--set``s; the
     row from the run's metrics.json (the report's own figures)."""
-    from deploy.launcher import run_stack
     from deploy.report import write_report
+    from deploy.run import run_stack
     from services.pilot.scenario import TargetTrajectory, load_scenario
     from services.pilot.variety import draw_pilot
 
@@ -402,8 +402,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stand-after", type=float, default=0.5, help="run on after the end [s]")
     p.add_argument("--out", default="runs/matrix", help="folder for matrix.json / matrix.md")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    from deploy.launcher import DEFAULT_PLACEMENT, add_set_argument
+    from deploy.launcher import add_set_argument
     from deploy.placement import PLACEMENTS
+    from deploy.plan import DEFAULT_PLACEMENT
 
     p.add_argument(
         "--placement",

@@ -3,7 +3,7 @@
 Each test runs real processes over real Zenoh and UDP on this machine, as
 `telelocomotion run --mode realtime` does (or, for the start-order tests, each service
 started by hand in a given order, as deploy/hosts/README.md does on two machines), and
-judges the run by its metrics.json (deploy/report.py), the figures a lab would read.
+judges the run by its metrics.json (deploy/metrics.py), the figures a lab would read.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from common.recording import load_by_kind
 from common.runtime.client import alive_services, control
 from common.runtime.node import Node
 from deploy.compose import load_compose
-from deploy.launcher import DEFAULT_PLACEMENT
 from deploy.placement import members_of, place
+from deploy.plan import DEFAULT_PLACEMENT
 from deploy.report import write_report
 from deploy.settings import apply as apply_settings
 from deploy.stack import Stack, free_port, wait_tcp
