@@ -17,7 +17,7 @@ from common.config import load
 from services.controller.config import ControllerConfig
 from services.controller.core import ControllerCore
 from services.controller.force_distribution_qp import CvxpyForceQP, NativeForceQP, QPProblem
-from services.controller.scripted import ScriptedConfig, ScriptedReference
+from services.scripted_reference.core import ScriptedConfig, ScriptedReference
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
 

@@ -15,7 +15,7 @@ from common.config import load
 from common.messages import LEFT, RIGHT, RobotState
 from services.controller.config import ControllerConfig
 from services.controller.core import ControllerCore
-from services.controller.scripted import ScriptedConfig, ScriptedReference
+from services.scripted_reference.core import ScriptedConfig, ScriptedReference
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
 

@@ -14,7 +14,8 @@ from common.runtime.client import control
 from common.runtime.session import open_session
 from services.controller.config import ControllerConfig, NodeSettings
 from services.controller.node import ControllerNode
-from services.controller.scripted_node import ScriptedRefConfig, ScriptedReferenceNode
+from services.scripted_reference.config import ScriptedRefConfig
+from services.scripted_reference.node import ScriptedReferenceNode
 from services.sim.config import SimConfig, SimSettings
 from services.sim.node import SimNode
 from tests.conftest import xfail_if_host_starved

@@ -18,7 +18,7 @@ from common.config import load
 from common.robot import load_robot, torque_speed_limit
 from services.controller.config import ControllerConfig
 from services.controller.core import ControllerCore
-from services.controller.scripted import ScriptedConfig, ScriptedReference
+from services.scripted_reference.core import ScriptedConfig, ScriptedReference
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
 

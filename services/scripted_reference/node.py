@@ -1,48 +1,19 @@
-"""ScriptedReferenceNode: the scripted H-LIP reference (scripted.py) published over Zenoh.
+"""ScriptedReferenceNode: the scripted H-LIP reference (core.py) published over Zenoh.
 
 Stands in for the reference service when there is no pilot: lockstep, Reference(k) is made
 from RobotState(k-1) (DESIGN section 5); realtime, from the newest RobotState each period.
-Run: ``python -m services.controller.scripted_node [--set walk=true --set profile=...]``.
+Run: ``python -m services.scripted_reference [--set walk=true --set profile=...]``.
 """
 
 from __future__ import annotations
 
-import sys
-from dataclasses import dataclass, field
 from typing import Any
 
-from common.config import ServiceConfig
 from common.messages import RobotState
 from common.runtime.node import Node
 from common.runtime.ticks import Output, Retry, Stage, TickPlan
-from services.controller.scripted import ScriptedConfig, ScriptedReference
-
-
-@dataclass
-class ScriptedRefSettings:
-    walk: bool = True
-    lateral_gain: float = 1.0
-    # speed profile as [[t, v], ...] from the first step
-    profile: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0]])
-
-
-@dataclass
-class ScriptedRefConfig(ServiceConfig):
-    scripted: ScriptedRefSettings = field(default_factory=ScriptedRefSettings)
-
-    def scripted_config(self) -> ScriptedConfig:
-        return ScriptedConfig(
-            t_ssp=self.gait.t_ssp,
-            t_dsp=self.gait.t_dsp,
-            z_cl=self.gait.z_cl,
-            lip_height=self.robot_model.lip_height,
-            g=self.g,
-            mass=self.robot_model.mass,
-            step_width=self.robot_model.foot_width,
-            lateral_gain=self.scripted.lateral_gain,
-            walk=self.scripted.walk,
-            profile=[(float(t), float(v)) for t, v in self.scripted.profile],
-        )
+from services.scripted_reference.config import ScriptedRefConfig
+from services.scripted_reference.core import ScriptedReference
 
 
 class ScriptedReferenceNode(Node):
@@ -79,7 +50,3 @@ class ScriptedReferenceNode(Node):
             "mode": core.mode if core else "waiting",
             "step_index": core.step_index if core else 0,
         }
-
-
-if __name__ == "__main__":
-    sys.exit(ScriptedReferenceNode.main(ScriptedRefConfig))
