@@ -138,18 +138,25 @@ def _retry(tick: int) -> Any:
 @dataclass
 class Stage:
     """One step of a tick: ``run(k, *values)`` with the values of ``ports`` in order
-    (``run(k, *values, missed=n)`` for a paced realtime stage); returns an Output or None."""
+    (``run(k, *values, missed=n)`` for a paced realtime stage); returns an Output or None.
+    ``outputs``: the edges it produces (common/dataflow.py; the one-thread order is checked
+    against them)."""
 
     run: Callable[..., Output | None]
     ports: Sequence[Port] = ()
     paced: bool = False  # realtime: wait for the period before this stage
+    outputs: Sequence[str] = ()
 
 
 @dataclass
 class TickPlan:
     stages: Sequence[Stage]
-    clock: Port | None = None  # realtime: None = the Pacer; a port = its next message
-    clock_timeout_s: float = 0.1  # realtime, clock=port: a wait longer than this is "late"
+    # None: lockstep counts ticks, realtime follows the Pacer. A port: each of its messages
+    # starts a tick (k = its tick): realtime only, or in both modes with ``clock_modes``
+    clock: Port | None = None
+    clock_modes: tuple[str, ...] = ("realtime",)
+    clock_timeout_s: float = 0.1  # a wait on the clock longer than this calls ``on_idle``
+    on_idle: Callable[[], None] | None = None  # default: count "late"
     first_tick: int = 0
     # lockstep: before the first tick, wait for this port's first message while answering
     # control requests (an engage sent before the clocks start is taken at tick 0);
@@ -163,47 +170,102 @@ class TickPlan:
     before_tick: Callable[[], bool] | None = None
 
 
+class Ticker:
+    """A node's tick, run by the loop of its mode or, stage by stage, by a placement that
+    runs several nodes on one thread (common/runtime/one_thread.py)."""
+
+    def __init__(self, node: Node, plan: TickPlan) -> None:
+        self.node = node
+        self.plan = plan
+        self.stages = tuple(plan.stages)
+        self.lockstep = node.lockstep
+        mode = "lockstep" if node.lockstep else "realtime"
+        self.clock = plan.clock if mode in plan.clock_modes else None
+        self.pacer = (
+            Pacer(node.cfg.timing.dt) if (self.clock is None and not node.lockstep) else None
+        )
+        self.head: Any = None  # the clock port's message of this tick
+        self.busy = 0.0  # the stages' own time this tick, not their waits: the tick time
+        node.tick = plan.first_tick
+
+    def start(self) -> None:
+        if self.lockstep and self.plan.await_first is not None:
+            _await_first(self.node, self.plan)
+
+    def begin(self) -> bool:
+        """Control requests, the node's before_tick, the clock; False: no tick now (it has
+        waited: a period, or the clock's timeout)."""
+        node, plan = self.node, self.plan
+        node.process_control()
+        before = plan.before_tick
+        if before is not None and not before():
+            if self.pacer is not None:
+                self.pacer.wait()
+            else:
+                node.stopping.wait(0.005)
+            return False
+        if self.clock is not None:
+            head = self.clock.inp.wait(plan.clock_timeout_s)
+            if head is None:
+                if plan.on_idle is not None:
+                    plan.on_idle()
+                else:
+                    node.count("late")
+                return False
+            self.head = head
+            node.tick = head.tick
+        self.busy = 0.0
+        return True
+
+    def stage(self, i: int) -> None:
+        """Gather stage ``i``'s inputs, run it, publish its Output (raises Retry, Stop)."""
+        node, stage = self.node, self.stages[i]
+        k = node.tick
+        missed = 0
+        if self.lockstep:
+            values = [self.head if p is self.clock else p.lockstep(k) for p in stage.ports]
+        else:
+            if stage.paced and self.pacer is not None:
+                missed = self.pacer.wait()
+                node.counters["overruns"] = self.pacer.overruns
+            values = [self.head if p is self.clock else p.newest() for p in stage.ports]
+        t0 = time.perf_counter()
+        out = stage.run(k, *values, missed=missed) if stage.paced else stage.run(k, *values)
+        self.busy += time.perf_counter() - t0
+        if out is not None:
+            node.publish(out)
+
+    def retry(self, again: Retry) -> None:
+        if again.tick is not None:
+            self.node.tick = again.tick
+
+    def end(self) -> None:
+        self.node.record_tick(self.busy)
+        self.node.tick += 1
+
+    def run(self) -> None:
+        """The node's loop: tick after tick until it stops."""
+        self.start()
+        stopping = self.node.stopping
+        n = len(self.stages)
+        while not stopping.is_set():
+            if not self.begin():
+                continue
+            try:
+                for i in range(n):
+                    self.stage(i)
+            except Retry as again:
+                self.retry(again)
+                continue
+            self.end()
+
+
 def run_ticks(node: Node, plan: TickPlan) -> None:  # the generic loop of DESIGN section 5
     """The node's loop in its mode; returns when the node stops or a stage raises Stop."""
     try:
-        if node.lockstep:
-            _lockstep(node, plan)
-        else:
-            _realtime(node, plan)
+        Ticker(node, plan).run()
     except Stop:
         return
-
-
-def _lockstep(node: Node, plan: TickPlan) -> None:
-    clock = time.perf_counter
-    stopping = node.stopping
-    before = plan.before_tick
-    stages = plan.stages
-    node.tick = plan.first_tick
-    if plan.await_first is not None:
-        _await_first(node, plan)
-    while not stopping.is_set():
-        node.process_control()
-        if before is not None and not before():  # it may also set node.tick (its own clock)
-            stopping.wait(0.005)
-            continue
-        busy = 0.0  # the stages' own time, not their waits: the node's tick time
-        try:
-            for stage in stages:
-                k = node.tick
-                values = [p.lockstep(k) for p in stage.ports]
-                t0 = clock()
-                out = stage.run(k, *values)
-                busy += clock() - t0
-                if out is not None:
-                    node.publish(out)
-        except Retry as again:
-            if again.tick is not None:
-                node.tick = again.tick
-            continue
-        node.record_tick(busy)
-        node.tick += 1
-    raise Stop
 
 
 def _await_first(node: Node, plan: TickPlan) -> None:
@@ -219,52 +281,6 @@ def _await_first(node: Node, plan: TickPlan) -> None:
                 plan.on_await_timeout()
             return
         node.stopping.wait(0.0005)
-    raise Stop
-
-
-def _realtime(node: Node, plan: TickPlan) -> None:
-    clock = time.perf_counter
-    stopping = node.stopping
-    before = plan.before_tick
-    stages = plan.stages
-    source = plan.clock
-    pacer = Pacer(node.cfg.timing.dt) if source is None else None
-    node.tick = plan.first_tick
-    head = None
-    while not stopping.is_set():
-        node.process_control()
-        if before is not None and not before():
-            if pacer is not None:
-                pacer.wait()
-            else:
-                stopping.wait(0.005)
-            continue
-        if source is not None:
-            head = source.inp.wait(plan.clock_timeout_s)
-            if head is None:
-                node.count("late")
-                continue
-            node.tick = head.tick
-        busy = 0.0
-        try:
-            for stage in stages:
-                if stage.paced and pacer is not None:
-                    missed = pacer.wait()
-                    node.counters["overruns"] = pacer.overruns
-                    values = [p.newest() for p in stage.ports]
-                    t0 = clock()
-                    out = stage.run(node.tick, *values, missed=missed)
-                else:
-                    values = [head if p is source else p.newest() for p in stage.ports]
-                    t0 = clock()
-                    out = stage.run(node.tick, *values)
-                busy += clock() - t0
-                if out is not None:
-                    node.publish(out)
-        except Retry:
-            continue
-        node.record_tick(busy)
-        node.tick += 1
     raise Stop
 
 

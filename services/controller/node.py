@@ -46,7 +46,7 @@ class ControllerNode(Node):
         # realtime: each RobotState is a tick; the newest Reference is held between them
         return TickPlan(
             [Stage(self._control, (self.state_port, self.ref_port))],
-            clock=None if self.lockstep else self.state_port,
+            clock=self.state_port,
             clock_timeout_s=self.cfg.node.state_timeout_s,
         )
 

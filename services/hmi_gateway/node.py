@@ -13,13 +13,16 @@ import math
 import socket
 import time
 
+from common.dataflow import delay
 from common.messages import Event, HapticCommand, HumanState
 from common.runtime.node import Node
+from common.runtime.ticks import Output, Port, Stage, TickPlan
 from services.hmi_gateway.config import HmiGatewayConfig
 from services.hmi_gateway.core import GatewayCore
+from services.hmi_gateway.link import MAX_DATAGRAM, PacketInput
+from services.hmi_gateway.validate import Verdict
 
 log = logging.getLogger("telelocomotion.hmi_gateway")
-_MAX_DATAGRAM = 2048  # larger than any valid packet; a longer one is truncated -> "size"
 
 
 class HmiGatewayNode(Node):
@@ -48,6 +51,12 @@ class HmiGatewayNode(Node):
         self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
         self.sock.settimeout(cfg.udp.recv_timeout_s)
         self.address = self.sock.getsockname()  # (host, port) actually bound
+        # the cRIO's packets: the clock of this node's ticks (the ``crio_sample`` edge)
+        self.packets = Port(
+            "crio_sample", PacketInput(self.sock, self._accept, self.counters, self.stopping),
+            delay("crio_sample"),
+        )  # fmt: skip
+        self._human: HumanState | None = None
         log.info(
             "UDP %s:%d, accepting %s, codec %s (checksum %s)",
             *self.address[:2], ", ".join(cfg.udp.allow), cfg.codec.name, cfg.codec.checksum,
@@ -58,8 +67,8 @@ class HmiGatewayNode(Node):
         self._last_valid = -math.inf  # monotonic time of the last valid packet
         self._last_reply_wall = -math.inf
         self._robot_seen_tick = -1
-        self._buf = bytearray(_MAX_DATAGRAM)
         self.sent_zero_on_exit = False
+        self._buf = bytearray(MAX_DATAGRAM)  # the shutdown's last answers
 
     # -- control --------------------------------------------------------------------
     def on_estop(self, event) -> int:
@@ -121,51 +130,47 @@ class HmiGatewayNode(Node):
             self.set_state("degraded")
             self.event("hmi_lost", tick=self.core.last_tick, since_s=wall - self._last_valid)
 
-    # -- serving the cRIO ---------------------------------------------------------------
-    def serve_once(self) -> None:
-        """One datagram (or the socket's timeout): the gateway's work is driven by the cRIO's
-        packets, in both modes (common/runtime/ticks.py ``serve``)."""
+    # -- the tick: one per valid packet of the cRIO -------------------------------------
+    def tick_plan(self) -> TickPlan:
+        # In both modes a packet is a tick (k: its tick): HumanState(k) goes out, then the
+        # reply takes HapticCommand(k) (lockstep: waited for; realtime: the newest).
+        return TickPlan(
+            [Stage(self._uplink, (self.packets,), outputs=("human_state",)),
+             Stage(self._downlink, (self.haptic_port,), outputs=("haptic_reply",))],
+            clock=self.packets, clock_modes=("lockstep", "realtime"),
+            clock_timeout_s=self.gcfg.udp.recv_timeout_s, on_idle=self._idle,
+            before_tick=self._before_tick,
+        )  # fmt: skip
+
+    def _before_tick(self) -> bool:
         self._drain_events()
-        try:
-            n, addr = self.sock.recvfrom_into(self._buf)
-        except (TimeoutError, BlockingIOError):
-            self._watchdog(time.monotonic())
-            self._counters_to_health()
-            return
-        except OSError:
-            self.count("socket_errors")
-            return
-        t0 = time.perf_counter()
-        self._handle(bytes(self._buf[:n]), addr)
-        self.record_tick(time.perf_counter() - t0)
-        if self.stats.count % 64 == 0:  # Health reads node counters; copy ours in
-            self._counters_to_health()
+        return True
+
+    def _idle(self) -> None:
         self._watchdog(time.monotonic())
+        self._counters_to_health()
 
-    def _haptic_late(self, tick: int) -> None:
-        self.core.fault = True  # the node base already raised the Event
-        return None
-
-    def _handle(self, data: bytes, addr: tuple) -> None:
+    def _accept(self, data: bytes, addr: tuple) -> Verdict | None:
+        """A datagram of the cRIO: its verdict if it is a tick, else None (counted)."""
         wall = time.monotonic()
         v = self.core.on_datagram(data, addr, wall, allow_resync=not self.link_ok)
-        if v.human is None:
-            # A retransmission of the packet we answered last gets the same answer again
-            # (the pilot resends when a reply is lost); it is still counted as duplicate.
-            if (
-                v.reason == "duplicate"
-                and addr == self.peer
-                and v.tick == self.core.last_tick
-                and self.core.last_reply is not None
-            ):
-                self.count("retransmits")
-                sock_send(self.sock, self.core.last_reply, addr)
-            return
-        human = v.human
-        tick = v.tick
-        self.human_pub.put(_with_seq(human, self.human_pub.next_seq()))
-        self.peer = addr
-        self._last_valid = wall
+        if v.human is not None:
+            return v
+        # A retransmission of the packet we answered last gets the same answer again
+        # (the pilot resends when a reply is lost); it is still counted as duplicate.
+        if (
+            v.reason == "duplicate"
+            and addr == self.peer
+            and v.tick == self.core.last_tick
+            and self.core.last_reply is not None
+        ):
+            self.count("retransmits")
+            sock_send(self.sock, self.core.last_reply, addr)
+        return None
+
+    def _uplink(self, tick: int, v: Verdict) -> Output:
+        self.peer = self.packets.inp.addr
+        self._last_valid = self.packets.inp.wall
         if not self.link_ok:
             self.link_ok = True
             if self._ever_linked:
@@ -173,20 +178,27 @@ class HmiGatewayNode(Node):
             self._ever_linked = True
             if self.state != "faulted":
                 self.set_state("active")
+        self._human = v.human
+        return Output(
+            tick, messages=[("human_state", _with_seq(v.human, self.human_pub.next_seq()))]
+        )
+
+    def _haptic_late(self, tick: int) -> None:
+        self.core.fault = True  # the node base already raised the Event
+        return None
+
+    def _downlink(self, tick: int, cmd: HapticCommand | None) -> None:
+        core = self.core
         if self.lockstep:
-            if not self.core.fault and not self.core.shutdown:
-                cmd = self.haptic_port.lockstep(tick)  # raises Stop if stopping
-                if cmd is not None:
-                    self.core.set_command(cmd, cmd.tick * self.cfg.timing.dt)
-        else:
-            cmd = self.haptic_port.newest()
-            if cmd is not None:
-                self.core.set_command(cmd, self.haptic_port.inp.latest_time)
+            if cmd is not None and not core.fault and not core.shutdown:
+                core.set_command(cmd, cmd.tick * self.cfg.timing.dt)
+        elif cmd is not None:
+            core.set_command(cmd, self.haptic_port.inp.latest_time)
         self._update_robot()
-        reply = self.core.reply(self._now(tick), human)
-        sock_send(self.sock, reply, addr)
+        human = self._human
+        sock_send(self.sock, core.reply(self._now(tick), human), self.peer)
         self._last_reply_wall = time.monotonic()
-        out = self.core.last_output
+        out = core.last_output
         if self.sent_pub is not None and out is not None and tick % self._sent_every == 0:
             self.sent_pub.put(
                 HapticCommand(
@@ -198,6 +210,12 @@ class HmiGatewayNode(Node):
                     flags=out.flags,
                 )
             )
+        if self.stats.count % 64 == 0:  # Health reads node counters; copy ours in
+            self._counters_to_health()
+        self._watchdog(time.monotonic())
+        # lockstep: while faulted (or shutting down) the reply does not wait for the
+        # reference (a HapticCommand already here is taken, and ignored)
+        self.haptic_port.window = 0 if (core.fault or core.shutdown) else None
 
     def _shutdown(self) -> None:
         """Ramp to zero while still answering, then send one zero-force packet."""

@@ -8,20 +8,17 @@ it sends at 1 kHz by the wall clock (Pacer) and uses the latest reply and RobotS
 from __future__ import annotations
 
 import dataclasses
-import math
 import socket
-import time
-
-import numpy as np
 
 from common.dataflow import delay
-from common.hmi_wire import Codec, WireError
+from common.hmi_wire import Codec, HapticReply
 from common.messages import RobotState
 from common.runtime.node import Node
-from common.runtime.ticks import CallOutput, Output, Stage, Stop, TickPlan
+from common.runtime.ticks import Output, Port, Stage, TickPlan
 from services.pilot.config import PilotConfig
 from services.pilot.core import PilotCore, PilotOutput, lean_mapping
 from services.pilot.human import HumanParams
+from services.pilot.link import CrioLink
 from services.pilot.resolve import resolve
 from services.pilot.scenario import load_scenario
 
@@ -69,6 +66,13 @@ class PilotNode(Node):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
         self.address = self.sock.getsockname()
+        # the cRIO sample goes out on UDP (output crio_sample); its reply is an input
+        self.link = CrioLink(self.sock, self.gateway, self.codec, self.counters, self.stopping,
+                             cfg.timing.lockstep_timeout_s, cfg.udp.resend_s)  # fmt: skip
+        self.outputs["crio_sample"] = self.link
+        self.reply_port = Port(
+            "haptic_reply", self.link, delay("haptic_reply"), on_timeout=self._reply_late
+        )
         self.feedback = cfg.pilot.robot_feedback
         # The recording copy spares the sim a 1 kHz link (the gateway watches it too): the
         # pilot sees the newest copy at or before k - delay (held between copies).
@@ -79,100 +83,24 @@ class PilotNode(Node):
             if self.feedback else None
         )  # fmt: skip
         self._view: RobotState | None = None  # realtime: the newest RobotState seen
-        # the cRIO sample goes out on UDP; in lockstep its put waits for the reply
-        self.outputs["crio_sample"] = CallOutput(
-            self._send_and_wait if self.lockstep else self._send
-        )
-        self.force = np.zeros(2)
+        self.force = self.link.force  # what the pilot feels (the newest reply's force)
         self.tick = 0
-        self.replies = 0
         self._recoveries = 0
         self._reply_lost = False
-        self._buf = bytearray(2048)
 
-    # -- replies ----------------------------------------------------------------------
-    def _accept_reply(self, data: bytes, addr: tuple, want_seq: int | None) -> bool:
-        """Decode a reply; True if it answers ``want_seq`` (any reply if None)."""
-        if addr[0] != self.gateway[0] or addr[1] != self.gateway[1]:
-            self.count("reply_foreign")
-            return False
-        try:
-            r = self.codec.decode_haptic(data)
-        except WireError as exc:
-            self.count(f"reply_{exc.reason}")
-            return False
-        fx, fy = r.force.tolist()
-        if not (math.isfinite(fx) and math.isfinite(fy)):
-            self.count("reply_nonfinite")
-            self.force[:] = 0.0
-            return True
-        self.force[:] = r.force
-        self.replies += 1
-        return want_seq is None or self.codec.name != "tele-v1" or r.seq == want_seq
+    @property
+    def replies(self) -> int:
+        return self.link.received
 
-    def _drain_replies(self) -> None:
-        self.sock.setblocking(False)
-        while True:
-            try:
-                n, addr = self.sock.recvfrom_into(self._buf)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:
-                self.count("socket_errors")
-                return
-            self._accept_reply(bytes(self._buf[:n]), addr, None)
-
-    def _send_and_wait(self, out: tuple[int, bytes]) -> None:
-        """Lockstep: send, wait for the reply of the packet's tick, resending; like a cRIO,
-        without a reply the pilot keeps sending and goes on without haptic feedback until
-        replies return (reported once per outage)."""
-        tick, packet = out
-        if self._reply_for(packet, tick):
-            if self._reply_lost:
-                self._reply_lost = False
-                self.event("recovered", tick=tick, t=tick * self.cfg.timing.dt,
-                           key="haptic reply")  # fmt: skip
-            return
-        if self.stopping.is_set():
-            raise Stop
+    def _reply_late(self, tick: int) -> None:
+        # Like a cRIO, keep sending: the pilot goes on without haptic feedback until
+        # replies return (reported once per outage).
         self.force[:] = 0.0
         self.count("no_haptic_reply")
         if not self._reply_lost:
             self._reply_lost = True
             self.fault("no_haptic_reply", tick=tick)
-
-    def _reply_for(self, packet: bytes, seq: int) -> bool:
-        """Send, wait for the reply of ``seq``, resending; False on timeout."""
-        deadline = time.monotonic() + self.cfg.timing.lockstep_timeout_s
-        resend_s = self.pcfg.udp.resend_s
-        self.sock.sendto(packet, self.gateway)
-        next_resend = time.monotonic() + resend_s
-        while not self.stopping.is_set():
-            now = time.monotonic()
-            if now >= deadline:
-                return False
-            self.sock.settimeout(max(1e-4, min(next_resend, deadline) - now))
-            try:
-                n, addr = self.sock.recvfrom_into(self._buf)
-            except TimeoutError:
-                if time.monotonic() >= next_resend:
-                    self.count("resent")
-                    self.sock.sendto(packet, self.gateway)
-                    next_resend = time.monotonic() + resend_s
-                continue
-            except OSError:
-                self.count("socket_errors")
-                time.sleep(0.001)
-                continue
-            if self._accept_reply(bytes(self._buf[:n]), addr, seq):
-                return True
-        return False
-
-    def _send(self, out: tuple[int, bytes]) -> None:
-        try:
-            self.sock.sendto(out[1], self.gateway)
-        except OSError:
-            self.count("socket_errors")
+        return None
 
     # -- one tick -----------------------------------------------------------------------
     def _step(self, tick: int, robot: RobotState | None) -> bytes:
@@ -200,12 +128,21 @@ class PilotNode(Node):
         return None
 
     def tick_plan(self) -> TickPlan:
-        ports = (self.robot_port,) if self.robot_port is not None else ()
-        return TickPlan([Stage(self._tick, ports, paced=True)], first_tick=self.tick)
+        # the reply to packet k - 1, then what the pilot sees (lockstep: both waited for)
+        ports = (self.reply_port,) + ((self.robot_port,) if self.robot_port is not None else ())
+        stage = Stage(self._tick, ports, paced=True, outputs=("crio_sample",))
+        return TickPlan([stage], first_tick=self.tick)
 
-    def _tick(self, tick: int, robot: RobotState | None = None, missed: int = 0) -> Output:
-        if not self.lockstep:
-            self._drain_replies()
+    def _tick(
+        self, tick: int, reply: HapticReply | None, robot: RobotState | None = None,
+        missed: int = 0,
+    ) -> Output:  # fmt: skip
+        if self.lockstep:
+            if reply is not None and self._reply_lost:
+                self._reply_lost = False
+                self.event("recovered", tick=tick, t=tick * self.cfg.timing.dt,
+                           key="haptic reply")  # fmt: skip
+        else:
             self._view = robot = robot if robot is not None else self._view
             if missed:
                 self.count("late", missed)
