@@ -92,6 +92,18 @@ _TABLE = (
 
 EDGES: dict[str, Edge] = {e.name: e for e in _TABLE}
 
+# The order one thread runs the stages (service, stage index) of a lockstep tick in
+# (common/runtime/one_thread.py): each after the producers of its delay-0 inputs.
+LOCKSTEP_ORDER: tuple[tuple[str, int], ...] = (
+    ("sim", 0),  # RobotState(k)
+    ("pilot", 0),  # the cRIO packet of k (RobotState(k-2) seen, the reply to k-1 felt)
+    ("hmi_gateway", 0),  # HumanState(k)
+    ("reference", 0),  # Reference(k), HapticCommand(k) (RobotState(k-1))
+    ("hmi_gateway", 1),  # the reply to packet k
+    ("controller", 0),  # MotorCommand(k) (RobotState(k), Reference(k-1))
+    ("sim", 1),  # the physics step to k + 1
+)
+
 
 def delay(name: str) -> int:
     """The lockstep delay of edge ``name`` (one the consumer waits for)."""

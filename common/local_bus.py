@@ -45,7 +45,10 @@ def _match(pat: list[str], key: list[str]) -> bool:
 class LocalBus:
     """The inputs of one process by key; a publisher asks for its key's subscribers."""
 
-    def __init__(self) -> None:
+    def __init__(self, alone: bool = False) -> None:
+        # alone: no other process takes part (the one-thread loop, deploy/closed_loop.py):
+        # publishers hand messages to this process only, never encoded, never on Zenoh
+        self.alone = alone
         self._inputs: list[LocalInput] = []
         self._by_key: dict[str, tuple[LocalInput, ...]] = {}
 

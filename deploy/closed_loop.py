@@ -1,54 +1,55 @@
-"""The whole stack in one process, cores only: virtual pilot -> gateway -> reference ->
-controller -> sim, in the lockstep order of DESIGN section 5 (no Zenoh, no UDP, no processes).
+"""The whole stack in one process and one thread: the services' own nodes, lockstep.
 
-What each core sees, as in `telelocomotion run` (lockstep, record.every = 10):
-- the pilot's cRIO sample of tick k goes through the wire codec into the gateway core, which
-  makes HumanState(k) (contact from foot z, with its hysteresis);
-- the reference makes Reference(k) and HapticCommand(k) from HumanState(k) and RobotState(k-1);
-- the gateway answers packet k with HapticCommand(k) through its safety filter (limits, slew
-  rate), and the pilot feels that reply at tick k+1;
-- the controller answers RobotState(k) with Reference(k-1); the sim steps on MotorCommand(k);
-- the pilot sees the newest recorded RobotState at or before k-2 (one in ten ticks).
+The placement of the runtime (common/runtime/one_thread.py) that runs every node of the
+stack on one thread: the pilot, gateway, reference, controller and sim nodes with their
+ports, stages and Outputs as in `telelocomotion run`, sharing one Zenoh session and a
+LocalBus that nothing leaves (no encoding, no Zenoh put), the pilot and the gateway on
+real UDP over the loopback. The stages of a tick run in common/dataflow.py's
+LOCKSTEP_ORDER, so no input is waited for. What each node sees is what it sees in the
+stack (lockstep, record.every = 10), so a seed gives the MotorCommands of a
+`telelocomotion run` (tests/test_placement.py).
 
-``run_scenario`` records a few figures per tick (``Trace``) and the touchdown events so a
-test or a study (deploy/matrix.py) can say when and why the robot fell. Each service's config
-is the one loader's (defaults <- per-service ``--set`` overrides); no environment is read.
-(Moved from tests/closed_loop.py, which re-exports it.)
+``run_scenario`` records a few figures per tick (``Trace``) and the reference's and the
+controller's touchdown, step, fall, fault and engage Events, so a test or a study
+(deploy/matrix.py) can say when and why the robot fell. Each service's config is the one
+loader's (defaults <- per-service ``--set`` overrides); no environment is read.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import contextlib
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from common.config import load
-from common.dataflow import delay
-from common.messages import Phase
+from common.config import ZenohConfig, load
+from common.dataflow import LOCKSTEP_ORDER
+from common.local_bus import LocalBus
+from common.messages import ControllerStatus, Event, MotorCommand, Phase
+from common.runtime.datagrams import socket_pair
+from common.runtime.one_thread import OneThread
+from common.runtime.session import open_session
 from services.controller.config import ControllerConfig
-from services.controller.core import ControllerCore
+from services.controller.node import ControllerNode
 from services.hmi_gateway.config import HmiGatewayConfig
-from services.hmi_gateway.core import GatewayCore
+from services.hmi_gateway.node import HmiGatewayNode
 from services.pilot.config import PilotConfig
-from services.pilot.node import make_core
+from services.pilot.node import PilotNode
 from services.reference.config import ReferenceConfig
-from services.reference.core import ReferenceCore
+from services.reference.node import ReferenceNode
 from services.sim.config import SimConfig
-from services.sim.core import SimCore
+from services.sim.node import SimNode
 
-CRIO_ADDR = ("127.0.0.1", 50000)  # the address the gateway's default allow list accepts
 # the services of the loop, by the names of `telelocomotion service` (keys of `overrides`)
 SERVICES = ("pilot", "hmi_gateway", "reference", "controller", "sim")
-# The stack's lockstep delays (common/dataflow.py), which this loop repeats.
-VIEW_DELAY = delay("robot_view")
-ROBOT_DELAY = delay("robot_state_to_reference")
-REFERENCE_DELAY = delay("reference")
-# These edges pass their message within the tick here (no history is kept for them).
-_SAME_TICK = ("human_state", "haptic", "robot_state", "motor_command")
-if any(delay(name) for name in _SAME_TICK):
-    raise RuntimeError(f"deploy/closed_loop.py runs {', '.join(_SAME_TICK)} within one tick")
+# every node of the loop on this process alone: no endpoint, no router
+_ALONE = ZenohConfig(connect=[], listen=[])
+# the addresses of the pilot's and the gateway's ends of their in-process datagram pair:
+# the cRIO's is one the gateway's default allow list accepts
+CRIO_ADDR = ("127.0.0.1", 50000)
+GATEWAY_ADDR = ("127.0.0.1", 54003)
 
 
 @dataclass
@@ -88,6 +89,7 @@ class RunResult:
     dt: float = 0.001
     # touchdowns and falls as the stack's Events: {"kind", "source", "tick", "payload"}
     events: list[dict[str, Any]] = field(default_factory=list)
+    commands: dict[int, list[float]] | None = None  # MotorCommand torques by tick (if kept)
 
     @property
     def final_x(self) -> float:
@@ -102,6 +104,49 @@ class RunResult:
         return float(min(c[0] for c in self.trace.robot_com) - self.x0)
 
 
+@contextlib.contextmanager
+def loop_nodes(
+    scenario: str,
+    seed: int | None = None,
+    controller: ControllerConfig | None = None,
+    reference: ReferenceConfig | None = None,
+    overrides: Mapping[str, Sequence[str]] | None = None,
+) -> Iterator[dict[str, Any]]:
+    """The nodes of the loop (by service), on one session and an alone LocalBus, closed
+    on exit. ``overrides`` etc. as ``run_scenario`` takes them."""
+    over = {name: list(v) for name, v in (overrides or {}).items()}
+    unknown = sorted(set(over) - set(SERVICES))
+    if unknown:
+        raise ValueError(f"overrides for unknown services {unknown}; known: {', '.join(SERVICES)}")
+    for name, given in (("controller", controller), ("reference", reference)):
+        if given is not None and over.get(name):
+            raise ValueError(f"give either a {name} config or {name} overrides, not both")
+    alone = [f"zenoh.connect={[]}", f"zenoh.listen={[]}", 'timing.mode="lockstep"']
+    gcfg = load(HmiGatewayConfig, overrides=[*over.get("hmi_gateway", ()), *alone], env={})
+    if reference is None:
+        reference = load(ReferenceConfig, overrides=[*over.get("reference", ()), *alone], env={})
+    if controller is None:
+        controller = load(ControllerConfig, overrides=[*over.get("controller", ()), *alone],
+                          env={})  # fmt: skip
+    scfg = load(SimConfig, overrides=[*over.get("sim", ()), *alone], env={})
+    to_gateway = [f'udp.gateway_host="{GATEWAY_ADDR[0]}"', f"udp.gateway_port={GATEWAY_ADDR[1]}"]
+    pilot_over = [*over.get("pilot", []), *alone, f'pilot.scenario="{scenario}"', *to_gateway]
+    pilot_over += [f"seed={seed}"] if seed is not None else []
+    pcfg = load(PilotConfig, overrides=pilot_over, env={})
+    bus = LocalBus(alone=True)
+    crio, hmi = socket_pair(CRIO_ADDR, GATEWAY_ADDR)
+    with open_session(_ALONE) as session, contextlib.ExitStack() as stack:
+        nodes = {}
+        for node in (SimNode(scfg, session, bus), ControllerNode(controller, session, bus),
+                     ReferenceNode(reference, session, bus),
+                     HmiGatewayNode(gcfg, session, bus, hmi),
+                     PilotNode(pcfg, session, bus, crio)):  # fmt: skip
+            stack.callback(node.close)
+            nodes[node.SERVICE] = node
+        nodes["bus"] = bus
+        yield nodes
+
+
 def run_scenario(
     scenario: str,
     stand_after_s: float = 0.5,
@@ -111,6 +156,7 @@ def run_scenario(
     reference: ReferenceConfig | None = None,
     overrides: Mapping[str, Sequence[str]] | None = None,
     engage_at_s: float | None = 0.0,
+    keep_commands: bool = False,
 ) -> RunResult:
     """Run ``scenario`` until ``stand_after_s`` after its end (the pilot standing), or a fall,
     or ``max_s`` of simulated time (default: the scenario's duration_s + stand_after_s).
@@ -121,93 +167,78 @@ def run_scenario(
     ``overrides``: per service (SERVICES), ``table.key=value`` strings for the config loader,
     as `--set` takes them (e.g. services.pilot.variety.PilotDraw.overrides()). ``scenario`` and
     ``seed`` (the pilot's) are applied after the pilot's overrides. ``controller`` /
-    ``reference`` give a whole config instead (then that service takes no overrides)."""
-    over = {name: list(v) for name, v in (overrides or {}).items()}
-    unknown = sorted(set(over) - set(SERVICES))
-    if unknown:
-        raise ValueError(f"overrides for unknown services {unknown}; known: {', '.join(SERVICES)}")
-    for name, given in (("controller", controller), ("reference", reference)):
-        if given is not None and over.get(name):
-            raise ValueError(f"give either a {name} config or {name} overrides, not both")
-    pilot_over = [*over.get("pilot", []), f'pilot.scenario="{scenario}"']
-    pilot_over += [f"seed={seed}"] if seed is not None else []
-    pcfg = load(PilotConfig, overrides=pilot_over, env={})
-    pilot = make_core(pcfg)
-    gcfg = load(HmiGatewayConfig, overrides=over.get("hmi_gateway", ()), env={})
-    gateway = GatewayCore(gcfg)
-    codec = gateway.codec  # the pilot speaks the gateway's codec, as in the stack
-    if reference is None:
-        reference = load(ReferenceConfig, overrides=over.get("reference", ()), env={})
-    if controller is None:
-        controller = load(ControllerConfig, overrides=over.get("controller", ()), env={})
-    ref = ReferenceCore(reference)
-    ctl = ControllerCore(controller)
-    sim = SimCore(load(SimConfig, overrides=over.get("sim", ()), env={}))
-    engage_tick = None if engage_at_s is None else round(engage_at_s / pcfg.timing.dt)
-    dt = pcfg.timing.dt
-    every = max(1, pcfg.record.every)
-    if max_s is None:
-        max_s = pilot.scenario.duration_s + stand_after_s
-    n_ticks = round(max_s / dt)
-
-    trace = Trace()
-    events: list[dict[str, Any]] = []
-    states: list = []
-    refs: list = []  # Reference(k) of every tick (None: standby)
-    force = np.zeros(2)  # the reply to the previous packet
-    done_t: float | None = None
-    x0 = float(sim.state().com_pos[0])
-    for k in range(n_ticks):
-        robot = sim.state()
-        states.append(robot)
-        # -- human side: pilot -> wire -> gateway -> reference -> gateway reply -----------
-        j = k - VIEW_DELAY
-        seen = states[j - j % every] if j >= 0 else None
-        if seen is None:
-            out = pilot.step(k, force, None, None)
-        else:
-            out = pilot.step(k, force, float(seen.com_pos[0]), float(seen.com_vel[0]))
-        verdict = gateway.on_datagram(codec.encode_state(out.sample), CRIO_ADDR, k * dt)
-        human = verdict.human
-        # in the stack a rejected packet publishes no HumanState and lockstep stops on it
-        assert human is not None, (
-            f"tick {k}: the gateway rejected the pilot's packet: {verdict.reason}"
-        )
-        j = k - ROBOT_DELAY
-        robot_prev = states[j] if j >= 0 else None
-        if k == engage_tick:  # the operator's engage (the launcher's: before tick 0)
-            ref.engage()
-        ro = ref.step(human, robot_prev, k, k * dt)
-        _events(events, "reference", k, ro.events)
-        gateway.set_command(ro.haptic, ro.haptic.tick * dt)
-        if robot_prev is not None:  # its copy of the robot: the newest recorded at or before j
-            gateway.set_robot_time((j - j % every) * dt)
-        force = codec.decode_haptic(gateway.reply(k * dt, human)).force.copy()
-        # -- robot side: controller answers RobotState(k) with Reference(k-1) ------------
-        refs.append(ro.reference)
-        j = k - REFERENCE_DELAY
-        ref_used = refs[j] if j >= 0 else None
-        cmd, status, ctl_events = ctl.step(robot, ref_used, k)
-        _events(events, "controller", k, ctl_events)
-        _record(trace, k * dt, robot, ref_used, status, ctl, out.sample, force)
-        sim.step(cmd)
-        if pilot.done and done_t is None:
-            done_t = k * dt
-        if sim.fallen or ctl.faulted:
-            reason = sim.fall_reason if sim.fallen else ctl.fault_reason
-            return RunResult(True, k * dt, reason, done_t, x0, trace, dt, events)
-        if done_t is not None and k * dt >= done_t + stand_after_s:
-            break
-    return RunResult(False, None, "", done_t, x0, trace, dt, events)
+    ``reference`` give a whole config instead (then that service takes no overrides).
+    ``keep_commands``: RunResult.commands gets every MotorCommand's torques by tick."""
+    with loop_nodes(scenario, seed, controller, reference, overrides) as nodes:
+        sim, ctl, ref = nodes["sim"], nodes["controller"], nodes["reference"]
+        gateway, pilot = nodes["hmi_gateway"], nodes["pilot"]
+        dt = sim.cfg.timing.dt
+        keys = sim.keys
+        taps = Taps(nodes["bus"], keys.controller_status, keys.events,
+                    keys.motor_command if keep_commands else None)  # fmt: skip
+        if engage_at_s is not None:  # the operator's engage (the launcher's: before tick 0)
+            ref.handle_control("engage", {"at_tick": round(engage_at_s / dt)})
+        loop = OneThread({n: nodes[n] for n in SERVICES}, LOCKSTEP_ORDER)
+        if max_s is None:
+            max_s = pilot.core.scenario.duration_s + stand_after_s
+        trace = Trace()
+        done_t: float | None = None
+        x0 = float(sim.core.state().com_pos[0])
+        result = RunResult(False, None, "", None, x0, trace, dt, taps.events, taps.commands)
+        for k in range(round(max_s / dt)):
+            loop.tick()
+            robot = ctl.state_port.value  # RobotState(k), as the controller answered it
+            force = gateway.core.codec.decode_haptic(gateway.core.last_reply).force
+            _record(trace, k * dt, robot, ctl._ref, taps.status, ctl.core, pilot.last_sample,
+                    force)  # fmt: skip
+            if pilot.core.done and done_t is None:
+                result.done_t = done_t = k * dt
+            if sim.core.fallen or ctl.core.faulted:
+                result.fell, result.fall_t = True, k * dt
+                result.fall_reason = (
+                    sim.core.fall_reason if sim.core.fallen else ctl.core.fault_reason
+                )
+                return result
+            if done_t is not None and k * dt >= done_t + stand_after_s:
+                break
+        return result
 
 
 _KEPT_EVENTS = ("touchdown", "step_start", "fall", "fault", "engage")
 
 
-def _events(out: list[dict[str, Any]], source: str, tick: int, events) -> None:
-    for kind, payload in events or ():
-        if kind in _KEPT_EVENTS:
-            out.append({"kind": kind, "source": source, "tick": tick, "payload": dict(payload)})
+class Taps:
+    """What the loop records from the LocalBus: the newest ControllerStatus (its tap makes
+    the controller build one every tick) and the kept Events."""
+
+    def __init__(
+        self, bus: LocalBus, status_key: str, events_key: str, commands_key: str | None
+    ) -> None:
+        self.status: ControllerStatus | None = None
+        self.events: list[dict[str, Any]] = []
+        self.commands: dict[int, list[float]] | None = None
+        bus.register(_Tap(status_key, self._take_status))
+        bus.register(_Tap(events_key, self._take_event))
+        if commands_key is not None:
+            self.commands = {}
+            bus.register(_Tap(commands_key, self._take_command))
+
+    def _take_command(self, cmd: MotorCommand) -> None:
+        self.commands[cmd.tick] = cmd.torque.tolist()  # type: ignore[index]
+
+    def _take_status(self, msg: ControllerStatus) -> None:
+        self.status = msg
+
+    def _take_event(self, ev: Event) -> None:
+        if ev.kind in _KEPT_EVENTS and ev.source in ("reference", "controller"):
+            self.events.append({"kind": ev.kind, "source": ev.source, "tick": ev.tick,
+                                "payload": dict(ev.payload)})  # fmt: skip
+
+
+class _Tap:
+    def __init__(self, key: str, take: Any) -> None:
+        self.key = key
+        self.deliver = take
 
 
 def _record(trace: Trace, t, robot, ref, status, ctl, sample, force) -> None:

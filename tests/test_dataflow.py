@@ -90,3 +90,14 @@ def test_no_lockstep_delay_literal_outside_the_table() -> None:
     files = [*sorted((ROOT / "services").rglob("*.py")), ROOT / "deploy" / "closed_loop.py"]
     found = [hit for path in files for hit in _tick_minus_literal(path)]
     assert found == []
+
+
+def test_no_node_has_a_tick_loop_of_its_own() -> None:
+    """Nodes declare stages; the runtime (common/runtime/ticks.py) runs the loops."""
+    nodes = sorted((ROOT / "services").glob("*/node.py"))
+    assert len(nodes) >= 7
+    for path in nodes:
+        text = path.read_text()
+        assert "def loop(" not in text, path
+        assert "while not self.stopping" not in text, path
+        assert "def loop_lockstep" not in text and "def loop_realtime" not in text, path

@@ -149,9 +149,7 @@ def _motor_commands(placement: str, out: Path) -> dict[int, list[float]]:
     from common.recording import read_records
     from deploy.run import run_stack
 
-    scenario = out.parent / "short-step-in-place.toml"
-    text = (ROOT / "services/pilot/scenarios/step-in-place.toml").read_text()
-    scenario.write_text(text.replace("15.0", "4.0"))
+    scenario = _scenario(out.parent)
     res = run_stack(str(scenario), "lockstep", out, progress=False, sets=["all.record.every=1"],
                     placement=placement)  # fmt: skip
     assert res.ok, res.reason
@@ -160,6 +158,13 @@ def _motor_commands(placement: str, out: Path) -> dict[int, list[float]]:
         if r.kind == "MotorCommand":
             cmds[r.data["tick"]] = r.data["torque"]
     return cmds
+
+
+def _scenario(out: Path) -> Path:
+    scenario = out / "short-step-in-place.toml"
+    text = (ROOT / "services/pilot/scenarios/step-in-place.toml").read_text()
+    scenario.write_text(text.replace("15.0", "4.0"))
+    return scenario
 
 
 @pytest.fixture(scope="module")
@@ -184,3 +189,34 @@ def test_lockstep_motor_commands_are_bit_identical_split_and_grouped(
     assert not differ, f"{len(differ)} ticks differ, first {differ[:5]}"
     assert any(any(abs(x) > 0.5 for x in split[k]) for k in common_ticks)  # not a null stream
     print(f"{len(common_ticks)} MotorCommands equal under split and {placement}", file=sys.stderr)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_the_one_thread_loop_gives_the_split_stacks_motor_commands(tmp_path, split_commands):
+    """deploy/closed_loop.py is a placement of the same nodes: one thread, an alone bus."""
+    from deploy.closed_loop import SERVICES, run_scenario
+
+    res = run_scenario(
+        str(_scenario(tmp_path)), max_s=4.001, keep_commands=True,
+        overrides={name: ["record.every=1"] for name in SERVICES},
+    )  # fmt: skip
+    assert res.commands is not None and len(res.commands) == 4001
+    differ = [k for k in range(4001) if res.commands[k] != split_commands[k]]
+    assert not differ, f"{len(differ)} ticks differ, first {differ[:5]}"
+
+
+def test_the_one_thread_order_must_make_an_input_before_it_is_read() -> None:
+    from common.dataflow import LOCKSTEP_ORDER
+    from common.runtime.one_thread import OneThread
+    from deploy.closed_loop import SERVICES, loop_nodes
+
+    with loop_nodes("step-in-place") as nodes:
+        services = {n: nodes[n] for n in SERVICES}
+        swapped = list(LOCKSTEP_ORDER)
+        swapped[2], swapped[3] = swapped[3], swapped[2]  # the reference before the gateway
+        with pytest.raises(ValueError, match="reads 'human_state' of this tick"):
+            OneThread(services, swapped)
+        with pytest.raises(ValueError, match="runs stages"):
+            OneThread(services, LOCKSTEP_ORDER[:-1])
+        OneThread(services, LOCKSTEP_ORDER)

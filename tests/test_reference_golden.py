@@ -358,6 +358,7 @@ CLOSED_LOOP: dict[str, dict] = {
 
 def run_closed_loop(name: str) -> str:
     import deploy.closed_loop as cl
+    import services.reference.node as reference_node  # the node builds its core
 
     d = Digest()
 
@@ -365,12 +366,12 @@ def run_closed_loop(name: str) -> str:
         def step(self, human, robot, tick, t):  # type: ignore[override]
             return d.add(super().step(human, robot, tick, t))
 
-    saved = cl.ReferenceCore
-    cl.ReferenceCore = Recorded
+    saved = reference_node.ReferenceCore
+    reference_node.ReferenceCore = Recorded
     try:
         cl.run_scenario(**CLOSED_LOOP[name])
     finally:
-        cl.ReferenceCore = saved
+        reference_node.ReferenceCore = saved
     return d.hexdigest()
 
 

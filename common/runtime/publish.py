@@ -125,6 +125,9 @@ class Publisher:
             local = self._bus.deliver(self.key, msg)
             if copy:
                 self._bus.deliver(self._rec_key, msg)  # type: ignore[arg-type]
+            if self._bus.alone:
+                self.sent += 1
+                return
         matched = self.matched
         if not matched:
             if local:

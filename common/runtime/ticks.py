@@ -99,6 +99,11 @@ class Port:
         # the last ``window`` ticks if one is here, never wait (the node paces itself)
         self.window: int | None = None
 
+    @property
+    def value(self) -> Any:
+        """Lockstep: the message this port gave last (of the tick it read last)."""
+        return self._value
+
     def want(self, k: int) -> int:
         if self._want is not None:
             return self._want(k)

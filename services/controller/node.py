@@ -45,7 +45,13 @@ class ControllerNode(Node):
     def tick_plan(self) -> TickPlan:
         # realtime: each RobotState is a tick; the newest Reference is held between them
         return TickPlan(
-            [Stage(self._control, (self.state_port, self.ref_port))],
+            [
+                Stage(
+                    self._control,
+                    (self.state_port, self.ref_port),
+                    outputs=("motor_command", "controller_status"),
+                )
+            ],
             clock=self.state_port,
             clock_timeout_s=self.cfg.node.state_timeout_s,
         )
@@ -76,19 +82,18 @@ class ControllerNode(Node):
         cmd, status, events = self.core.step(
             state, self._ref, tick, seq=self.cmd_pub.next_seq(), with_status=want_status
         )
-        self.cmd_pub.put(cmd)
         self.last_tick = tick
         dt = time.perf_counter() - t0
+        out = Output(tick, cmd.t, [("motor_command", cmd)], events or [])
         if want_status and status is not None:
-            self.status_pub.put(
-                status.replace(seq=self.status_pub.next_seq(), tick_compute_time=dt)
-            )
+            status = status.replace(seq=self.status_pub.next_seq(), tick_compute_time=dt)
+            out.messages.append(("controller_status", status))
         if self.core.faulted:
             if self.state != "faulted":
                 self.set_state("faulted")
         elif self.state == "faulted":
             self.set_state("active")
-        return Output(tick, cmd.t, events=events) if events else None
+        return out
 
     # -- control ------------------------------------------------------------------------
     def on_estop(self, event) -> int:

@@ -39,20 +39,20 @@ class PacketInput:
         self.wall = -math.inf  # monotonic time it arrived
 
     def wait(self, timeout: float) -> Any:
-        """The next accepted packet's verdict, or None after ``timeout`` s without one."""
+        """The next accepted packet's verdict, or None after ``timeout`` s without one.
+        What is queued is always taken, however late the call (a stalled process)."""
         deadline = time.monotonic() + timeout
         sock, buf = self.sock, self._buf
         while not self.stopping.is_set():
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return None
-            sock.settimeout(remaining)
+            sock.settimeout(max(0.0, deadline - time.monotonic()))
             try:
                 n, addr = sock.recvfrom_into(buf)
             except (TimeoutError, BlockingIOError):
                 return None
             except OSError:
                 self._counters.add("socket_errors")
+                if time.monotonic() >= deadline:
+                    return None
                 continue
             v = self._accept(bytes(buf[:n]), addr)
             if v is not None:

@@ -12,11 +12,12 @@ import logging
 import math
 import socket
 import time
+from typing import Any
 
 from common.dataflow import delay
 from common.messages import Event, HapticCommand, HumanState
 from common.runtime.node import Node
-from common.runtime.ticks import Output, Port, Stage, TickPlan
+from common.runtime.ticks import CallOutput, Output, Port, Stage, TickPlan
 from services.hmi_gateway.config import HmiGatewayConfig
 from services.hmi_gateway.core import GatewayCore
 from services.hmi_gateway.link import MAX_DATAGRAM, PacketInput
@@ -28,7 +29,7 @@ log = logging.getLogger("telelocomotion.hmi_gateway")
 class HmiGatewayNode(Node):
     SERVICE = "hmi_gateway"
 
-    def __init__(self, cfg: HmiGatewayConfig, session=None, bus=None) -> None:
+    def __init__(self, cfg: HmiGatewayConfig, session=None, bus=None, sock: Any = None) -> None:
         super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.gcfg = cfg
         self.core = GatewayCore(cfg)
@@ -45,10 +46,16 @@ class HmiGatewayNode(Node):
             if every
             else None
         )
+        if self.sent_pub is not None:
+            self.outputs["haptic_sent"] = self.sent_pub
+        self.outputs["haptic_reply"] = CallOutput(self._send_reply)
         self.events_in = self.fifo_input(self.keys.events, Event)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
+        # ``sock``: a placement's own (common/runtime/datagrams.py); else the UDP port
+        if sock is None:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
+        self.sock = sock
         self.sock.settimeout(cfg.udp.recv_timeout_s)
         self.address = self.sock.getsockname()  # (host, port) actually bound
         # the cRIO's packets: the clock of this node's ticks (the ``crio_sample`` edge)
@@ -136,7 +143,8 @@ class HmiGatewayNode(Node):
         # reply takes HapticCommand(k) (lockstep: waited for; realtime: the newest).
         return TickPlan(
             [Stage(self._uplink, (self.packets,), outputs=("human_state",)),
-             Stage(self._downlink, (self.haptic_port,), outputs=("haptic_reply",))],
+             Stage(self._downlink, (self.haptic_port,),
+                   outputs=("haptic_reply", "haptic_sent"))],
             clock=self.packets, clock_modes=("lockstep", "realtime"),
             clock_timeout_s=self.gcfg.udp.recv_timeout_s, on_idle=self._idle,
             before_tick=self._before_tick,
@@ -187,7 +195,7 @@ class HmiGatewayNode(Node):
         self.core.fault = True  # the node base already raised the Event
         return None
 
-    def _downlink(self, tick: int, cmd: HapticCommand | None) -> None:
+    def _downlink(self, tick: int, cmd: HapticCommand | None) -> Output:
         core = self.core
         if self.lockstep:
             if cmd is not None and not core.fault and not core.shutdown:
@@ -195,27 +203,30 @@ class HmiGatewayNode(Node):
         elif cmd is not None:
             core.set_command(cmd, self.haptic_port.inp.latest_time)
         self._update_robot()
-        human = self._human
-        sock_send(self.sock, core.reply(self._now(tick), human), self.peer)
-        self._last_reply_wall = time.monotonic()
+        reply = core.reply(self._now(tick), self._human)
+        msgs: list[tuple[str, Any]] = [("haptic_reply", reply)]
         out = core.last_output
         if self.sent_pub is not None and out is not None and tick % self._sent_every == 0:
-            self.sent_pub.put(
-                HapticCommand(
-                    seq=self.sent_pub.next_seq(),
-                    tick=tick,
-                    t=self._now(tick),
-                    force=out.force,
-                    limits=out.limits,
-                    flags=out.flags,
-                )
+            sent = HapticCommand(
+                seq=self.sent_pub.next_seq(),
+                tick=tick,
+                t=self._now(tick),
+                force=out.force,
+                limits=out.limits,
+                flags=out.flags,
             )
+            msgs.append(("haptic_sent", sent))
         if self.stats.count % 64 == 0:  # Health reads node counters; copy ours in
             self._counters_to_health()
         self._watchdog(time.monotonic())
         # lockstep: while faulted (or shutting down) the reply does not wait for the
         # reference (a HapticCommand already here is taken, and ignored)
         self.haptic_port.window = 0 if (core.fault or core.shutdown) else None
+        return Output(tick, messages=msgs)
+
+    def _send_reply(self, reply: bytes) -> None:
+        sock_send(self.sock, reply, self.peer)
+        self._last_reply_wall = time.monotonic()
 
     def _shutdown(self) -> None:
         """Ramp to zero while still answering, then send one zero-force packet."""

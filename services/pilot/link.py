@@ -100,12 +100,12 @@ class CrioLink:
         next_resend = time.monotonic() + self.resend_s
         while not self.stopping.is_set():
             now = time.monotonic()
-            if now >= deadline:
-                raise LockstepTimeout(self.key, tick, timeout)
             self.sock.settimeout(max(1e-4, min(next_resend, deadline) - now))
             try:
                 n, addr = self.sock.recvfrom_into(self._buf)
-            except TimeoutError:
+            except TimeoutError:  # what was queued is taken first, however late the call
+                if time.monotonic() >= deadline:
+                    raise LockstepTimeout(self.key, tick, timeout) from None
                 if time.monotonic() >= next_resend:
                     self._counters.add("resent")
                     self.put(sent)
@@ -113,6 +113,8 @@ class CrioLink:
                 continue
             except OSError:
                 self._counters.add("socket_errors")
+                if time.monotonic() >= deadline:
+                    raise LockstepTimeout(self.key, tick, timeout) from None
                 time.sleep(0.001)
                 continue
             if self._accept(bytes(self._buf[:n]), addr, tick):

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import socket
+from typing import Any
 
 from common.dataflow import delay
-from common.hmi_wire import Codec, HapticReply
+from common.hmi_wire import Codec, HapticReply, HmiSample
 from common.messages import RobotState
 from common.runtime.node import Node
 from common.runtime.ticks import Output, Port, Stage, TickPlan
@@ -57,14 +58,17 @@ def make_core(cfg: PilotConfig) -> PilotCore:
 class PilotNode(Node):
     SERVICE = "pilot"
 
-    def __init__(self, cfg: PilotConfig, session=None, bus=None) -> None:
+    def __init__(self, cfg: PilotConfig, session=None, bus=None, sock: Any = None) -> None:
         self.core = make_core(cfg)  # before the session: a bad scenario fails fast
         super().__init__(self.SERVICE, cfg, session=session, bus=bus)
         self.pcfg = cfg
         self.codec = Codec(cfg.codec.name, cfg.codec.checksum)
         self.gateway = (cfg.udp.gateway_host, cfg.udp.gateway_port)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
+        # ``sock``: a placement's own (common/runtime/datagrams.py); else a UDP socket
+        if sock is None:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.bind((cfg.udp.bind_host, cfg.udp.bind_port))
+        self.sock = sock
         self.address = self.sock.getsockname()
         # the cRIO sample goes out on UDP (output crio_sample); its reply is an input
         self.link = CrioLink(self.sock, self.gateway, self.codec, self.counters, self.stopping,
@@ -87,6 +91,7 @@ class PilotNode(Node):
         self.tick = 0
         self._recoveries = 0
         self._reply_lost = False
+        self.last_sample: HmiSample | None = None  # the cRIO sample of the last tick
 
     @property
     def replies(self) -> int:
@@ -104,7 +109,8 @@ class PilotNode(Node):
 
     # -- one tick -----------------------------------------------------------------------
     def _step(self, tick: int, robot: RobotState | None) -> bytes:
-        return self.codec.encode_state(self._advance(tick, robot).sample)
+        self.last_sample = self._advance(tick, robot).sample
+        return self.codec.encode_state(self.last_sample)
 
     def _advance(self, tick: int, robot: RobotState | None) -> PilotOutput:
         """One tick of the body and the scenario, its events published (a tick the loop

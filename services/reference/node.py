@@ -71,7 +71,8 @@ class ReferenceNode(Node):
     def tick_plan(self) -> TickPlan:
         # The robot's state before the pilot's: while the pilot is lost, a returning pilot
         # has had the robot's time to send (both are waited for otherwise: same values).
-        stage = Stage(self._tick, (self.robot_port, self.human_port), paced=True)
+        stage = Stage(self._tick, (self.robot_port, self.human_port), paced=True,
+                      outputs=("reference", "haptic"))  # fmt: skip
         self._t_start = time.monotonic()  # realtime: the origin of the core's clock
         return TickPlan(
             [stage],

@@ -27,7 +27,7 @@ class ScriptedReferenceNode(Node):
         self.core: ScriptedReference | None = None
 
     def tick_plan(self) -> TickPlan:
-        return TickPlan([Stage(self._tick, (self.robot_port,), paced=True)])
+        return TickPlan([Stage(self._tick, (self.robot_port,), paced=True, outputs=("reference",))])
 
     def _tick(self, tick: int, prev: RobotState | None, missed: int = 0) -> Output:
         if self.core is None:  # the first RobotState (tick 0) initialises the script

@@ -26,7 +26,7 @@ from typing import Any
 from common.messages import MotorCommand
 from common.runtime.node import Node
 from common.runtime.pacing import Pacer
-from common.runtime.ticks import Retry, Stage, Stop, TickPlan
+from common.runtime.ticks import Output, Retry, Stage, Stop, TickPlan
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
 
@@ -51,7 +51,10 @@ class SimNode(Node):
         # RobotState(k) goes out before the sim waits for (lockstep) or sleeps to the
         # period and takes (realtime) the MotorCommand that answers it
         return TickPlan(
-            [Stage(self._publish_state), Stage(self._step, (self.cmd_port,), paced=True)],
+            [
+                Stage(self._publish_state, outputs=("robot_state",)),
+                Stage(self._step, (self.cmd_port,), paced=True),
+            ],
             before_tick=self._before_tick,
         )
 
@@ -77,9 +80,9 @@ class SimNode(Node):
             return True
         return False
 
-    def _publish_state(self, tick: int) -> None:
+    def _publish_state(self, tick: int) -> Output:
         st = self.core.state()
-        self.state_pub.put(st.replace(seq=self.state_pub.next_seq()))
+        return Output(tick, messages=[("robot_state", st.replace(seq=self.state_pub.next_seq()))])
 
     def _command_late(self, tick: int) -> MotorCommand | None:
         """Lockstep: MotorCommand(k) did not come (a fault, already reported). Before the
