@@ -149,7 +149,7 @@ def estop_main(args: argparse.Namespace) -> int:
         pub = declare_publisher(session, keys.estop, qos="estop")
         alive = pub.wait_matched(ESTOP_ROUTE_S)  # a fresh session learns the routes first
         for _ in range(ESTOP_REPEATS):
-            pub.put(Event(seq=pub.next_seq(), kind="estop", source="operator",
+            pub.put(Event(kind="estop", source="operator",
                           payload={"active": True, "reason": args.reason}))  # fmt: skip
             time.sleep(ESTOP_SPACING_S)
         pub.undeclare()

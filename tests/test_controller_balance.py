@@ -169,20 +169,21 @@ def test_recovery_step_moves_the_foothold_to_capture_the_predicted_dcm():
     # DCM now 0.2 ahead and 0.2 to the right of the stance foot; at touchdown (0.2 e, -0.2 e)
     px, py, vx, vy = ax, ay, 0.2 * w, -0.2 * w
     tx, ty = ax + 0.05, ay - 0.25  # the Reference's foothold
-    nx, ny = ctl._recovery(step, LEFT, tx, ty, px, py, vx, vy, 1.0, 0.0)
+    fh, pts = ctl.foothold, ctl.kin.point_pos
+    nx, ny = fh.recovery(step, pts, tx, ty, px, py, vx, vy, 1.0, 0.0, ctl.info)
     # sagittal: 0.2 e - 0.05 beyond the foothold, kept to 0.15; lateral: the DCM 0.2 e - 0.25
     # beyond the new (right) foot, kept to 0.02 outward
     assert nx - tx == pytest.approx(0.2 * e - 0.05 - 0.15)
     assert ny - ty == pytest.approx(-(0.2 * e - 0.25 - 0.02))
     assert ctl.info.foothold_shift == pytest.approx((nx - tx, ny - ty))
-    assert [p["what"] for _, p in ctl._rec_events] == ["recovery_step"]
+    assert [p["what"] for _, p in fh.events] == ["recovery_step"]
     # past recovery_freeze_s the shift is held whatever the state does
     step.s = 0.9
-    assert ctl._recovery(step, LEFT, tx, ty, px, py, 0.0, 0.0, 1.0, 0.0) == (nx, ny)
-    assert len(ctl._rec_events) == 1  # reported once per step
+    assert fh.recovery(step, pts, tx, ty, px, py, 0.0, 0.0, 1.0, 0.0, ctl.info) == (nx, ny)
+    assert len(fh.events) == 1  # reported once per step
     # a DCM the foothold captures: no shift
     step2 = StepInfo(swing=RIGHT, stance=LEFT, t_start=2.0, step_index=4, s=0.5, s_rate=4.0)
-    assert ctl._recovery(step2, LEFT, tx, ty, px, py, 0.0, -0.1 * w, 1.0, 0.0) == (tx, ty)
+    assert fh.recovery(step2, pts, tx, ty, px, py, 0.0, -0.1 * w, 1.0, 0.0, ctl.info) == (tx, ty)
 
 
 def test_swing_target_lands_at_s_1_with_the_touchdown_speed():

@@ -94,7 +94,8 @@ def test_two_nodes_exchange_every_message_type(make_cfg) -> None:
                 return bool(got)
 
             assert wait_until(arrived, timeout=5.0), f"{cls.KIND} never arrived"
-            assert got[0] == msg, cls.KIND
+            # the publisher numbers what it puts (the one place a seq is set)
+            assert got[0] == msg.replace(seq=got[0].seq) and got[0].seq >= 1, cls.KIND
             assert isinstance(got[0], cls)
     finally:
         a.close()
@@ -122,7 +123,7 @@ def test_bad_payload_is_counted_not_raised(make_cfg) -> None:
             pub.put_bytes(bad)
             assert wait_until(lambda n=n: inp.poll() is None and inp.rejected >= n)
         assert b.counters["rejected"] == 3
-        assert inp.latest == good
+        assert inp.latest == good.replace(seq=inp.latest.seq)  # numbered by its publisher
     finally:
         a.close()
         b.close()
@@ -221,7 +222,7 @@ class Pinger(Node):
 
     def loop(self) -> None:
         for k in range(self.n):
-            self.out.put(RobotState(seq=self.out.next_seq(), tick=k))
+            self.out.put(RobotState(tick=k))
             msg = self.back.wait_for(k)
             self.got.append(msg.tick)
         self.stopping.set()
@@ -237,7 +238,7 @@ class Ponger(Node):
     def loop(self) -> None:
         for k in range(self.n):
             msg = self.inp.wait_for(k)
-            self.out.put(RobotState(seq=self.out.next_seq(), tick=msg.tick, qpos=msg.qpos))
+            self.out.put(RobotState(tick=msg.tick, qpos=msg.qpos))
 
 
 def test_lockstep_delivers_10000_ticks_in_order(make_cfg) -> None:

@@ -228,7 +228,6 @@ class Node:
 
     def event(self, kind: str, tick: int = -1, t: float = 0.0, **payload: Any) -> None:
         msg = Event(
-            seq=self._events.next_seq(),
             tick=tick,
             t=t,
             kind=kind,
@@ -270,7 +269,7 @@ class Node:
             self.event("estop", active=False, by=by)
 
     def _send_estop(self, reason: str) -> Event:
-        ev = Event(seq=self._estop_pub.next_seq(), kind="estop", source=self.name,
+        ev = Event(kind="estop", source=self.name,
                    payload={"active": True, "reason": reason})  # fmt: skip
         self._estop_pub.put(ev)
         return ev
@@ -332,7 +331,6 @@ class Node:
         for inp in self._inputs:
             counters[f"received:{inp.key[prefix:]}"] = inp.received
         return Health(
-            seq=self._health.next_seq(),
             t=now,
             service=self.name,
             state=self.state,

@@ -101,10 +101,6 @@ class Publisher:
     def _on_matching(self, status: Any) -> None:
         self.matched = status.matching
 
-    def next_seq(self) -> int:
-        self._seq += 1
-        return self._seq
-
     def _copy_due(self, tick: int) -> bool:
         """Whether the recording copy takes this message (by tick; tick-less: by count)."""
         return self._rec is not None and (tick if tick >= 0 else self._calls + 1) % self._every == 0
@@ -118,6 +114,11 @@ class Publisher:
         )
 
     def put(self, msg: Message) -> None:
+        """Publish ``msg`` numbered by this publisher (its ``seq``: 1, 2, ... per key; the
+        one place a seq is set, a message built with another is a cheap copy)."""
+        seq = self._seq = self._seq + 1
+        if msg.seq != seq:
+            msg = msg.replace(seq=seq)
         copy = self._copy_due(msg.tick)
         self._calls += 1
         local = 0

@@ -14,7 +14,6 @@ No I/O, no clock: time is tick * dt. The QP's solve time is measured for the sta
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +32,7 @@ from common.robot import RobotModel, load_robot, torque_speed_limit
 from services.controller.balance import CopLimiter
 from services.controller.blend import sigmoid_blend
 from services.controller.config import ControllerConfig
+from services.controller.foothold import SafeFoothold
 from services.controller.force_distribution_qp import (
     N_VARS,
     MotorMap,
@@ -46,34 +46,11 @@ from services.controller.stance import stance_torque
 from services.controller.state_machine import SWING, WalkingStateMachine
 from services.controller.swing import swing_target
 from services.controller.swing_pd import swing_pd
+from services.controller.tick_info import QP_REUSED, QP_SOLVED, TickInfo, damping_command
 from services.controller.torso_pd import TorsoPD
 
-QP_SOLVED, QP_REUSED, QP_FAILED = 0, 1, 2
 _NO_ROBOT_REFERENCE = ReferenceFlags.STANDBY | ReferenceFlags.ROBOT_STALE
 FD_DT = 1e-3  # s, finite-difference step for the desired joint velocity through IK
-
-
-@dataclass
-class TickInfo:
-    """What the last tick did (for tests and the status message)."""
-
-    f: np.ndarray = field(default_factory=lambda: np.zeros(N_VARS))
-    wrench_desired: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    wrench_achieved: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    tau_joint: np.ndarray = field(default_factory=lambda: np.zeros(10))
-    tau_motor: np.ndarray = field(default_factory=lambda: np.zeros(10))
-    motor_limit: np.ndarray = field(default_factory=lambda: np.zeros(10))
-    fz_ub: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    swing_target: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    qp_status: int = QP_SOLVED
-    qp_iterations: int = 0
-    qp_solve_time: float = 0.0
-    safe: bool = False
-    wrench_pd: np.ndarray = field(default_factory=lambda: np.zeros(6))  # Eq. 10, unprojected
-    cop_desired: tuple[float, float] = (0.0, 0.0)
-    cop: tuple[float, float] = (0.0, 0.0)
-    balance_saturated: bool = False
-    foothold_shift: tuple[float, float] = (0.0, 0.0)
 
 
 class ControllerCore:
@@ -85,6 +62,7 @@ class ControllerCore:
         self.dt = cfg.timing.dt
         self.mass = self.robot.mass
         self.omega = cfg.omega_robot
+        self.foothold = SafeFoothold(sw, self.omega, self.width_limits)
         self.kin = RobotKinematics(self.robot)
         self.ik = LegIK(self.robot.model, np.asarray(self.robot.joint_range[:5]))
         qp_kw = dict(
@@ -188,10 +166,7 @@ class ControllerCore:
         self.n_qp_solved = 0
         self.n_qp_failed = 0
         self.n_safe = 0
-        self._rec_key: tuple | None = None
-        self._rec_shift = (0.0, 0.0)
-        self._rec_reported = False
-        self._rec_events: list[tuple[str, dict]] = []
+        self.foothold.reset()
 
     def fault(self, reason: str) -> None:
         self.faulted = True
@@ -218,14 +193,14 @@ class ControllerCore:
         qpos, qvel = robot.qpos, robot.qvel
         if not (_finite(qpos) and _finite(qvel)):
             events.append(("fault", {"reason": "non-finite robot state"}))
-            return self._safe(robot, tick, seq, events, keep_state=True)
+            return self._damp(robot, tick, seq, events)
         if ref is not None and ref.flags & _NO_ROBOT_REFERENCE == _NO_ROBOT_REFERENCE:
             ref = None  # a standby Reference made before the robot was known: stand alone
         if ref is not None and not _ref_finite(ref):
             events.append(("fault", {"reason": "non-finite reference"}))
             ref = None
         if self.faulted:
-            return self._safe(robot, tick, seq, events)
+            return self._damp(robot, tick, seq, events)
         kin = self.kin
         kin.update(qpos, qvel, with_bias=True)
         R = kin.R
@@ -233,7 +208,7 @@ class ControllerCore:
         if tilt > self.cfg.safety.max_tilt or robot.fallen:
             self.fault("fall")
             events.append(("fall", {"tilt": tilt}))
-            return self._safe(robot, tick, seq, events)
+            return self._damp(robot, tick, seq, events)
 
         # -- state machine -----------------------------------------------------------------
         fz = robot.contact_force[:, 2].tolist()
@@ -331,7 +306,7 @@ class ControllerCore:
             if self.fail_count > self.cfg.qp.fail_ticks:
                 self.fault(f"QP failed {self.fail_count} ticks ({res.status})")
                 events.append(("fault", {"reason": self.fault_reason}))
-                return self._safe(robot, tick, seq, events)
+                return self._damp(robot, tick, seq, events)
             f = self.f_last * (fz_ub.repeat(3) > 0)  # reuse, but never on a swing point
             info.qp_status = QP_REUSED
 
@@ -353,16 +328,16 @@ class ControllerCore:
                     tau_sw += bias[js]
                 tau[js] = tau_sw if w == 1.0 else (1.0 - w) * tau[js] + w * tau_sw
 
-        if self._rec_events:
-            events.extend(self._rec_events)
-            self._rec_events.clear()
+        if self.foothold.events:
+            events.extend(self.foothold.events)
+            self.foothold.events.clear()
         tau_m = np.dot(self.J_MJ_T, tau)
         # np.clip(tau_m, -limit, limit) as two ufuncs (np.clip dispatch costs more than the clip)
         np.maximum(tau_m, -limit, out=tau_m)
         np.minimum(tau_m, limit, out=tau_m)
         if not _finite(tau_m):
             events.append(("fault", {"reason": "non-finite torque"}))
-            return self._safe(robot, tick, seq, events, keep_state=True)
+            return self._damp(robot, tick, seq, events)
 
         info.f = f
         info.wrench_desired = Fd
@@ -393,6 +368,16 @@ class ControllerCore:
             balance_saturated=info.balance_saturated,
             foothold_shift=np.array(info.foothold_shift),
         )
+        return cmd, status, events
+
+    def _damp(
+        self, robot: RobotState, tick: int, seq: int, events: list
+    ) -> tuple[MotorCommand, ControllerStatus, list[tuple[str, dict]]]:
+        self.n_safe += 1
+        cmd, status = damping_command(
+            robot, tick, self.dt, seq, self.J_MJ_inv, self.robot.dof_idx,
+            self.cfg.safety.damping_kd, self.info,
+        )  # fmt: skip
         return cmd, status, events
 
     def _update_landing(self, t: float, foot_force: tuple[float, float]) -> None:
@@ -447,7 +432,7 @@ class ControllerCore:
             self._swing_q_d[leg] = q_d
             return q_d, qd_d
         sc = self.cfg.swing
-        p_f = self._foothold(leg, st.stance, ref, robot)
+        p_f = self.foothold.target(leg, st, ref, robot, self.kin, self.info)
         z_cl = ref.z_cl if ref is not None else self.cfg.gait.z_cl
         p_i = st.p_start
         pos, vel = swing_target(
@@ -463,134 +448,6 @@ class ControllerCore:
         q_d, qd_d = self.ik.solve_with_rate(leg, pos, v_rel, FD_DT, robot.qpos[:3], kin.R, yaw_d)
         self._swing_q_d[leg] = q_d
         return q_d, qd_d
-
-    def _foothold(
-        self, swing: int, stance: int, ref: Reference | None, robot: RobotState
-    ) -> np.ndarray:
-        """Touchdown target (x, y, z): the Reference's foothold made safe.
-
-        Clamped (in the heading frame) to a step length <= max_step_length and a lateral
-        distance to the stance foot within ``width_limits`` (robot_model's) on the correct
-        side; if it is farther than max_foothold_offset from the robot's own capture point,
-        it is pulled toward it (the robot's measured state wins over a far-off reference).
-        """
-        sc = self.cfg.swing
-        kin = self.kin
-        st = self.sm.step
-        sx, sy = kin.foot_pos[stance, :2].tolist()  # the stance foot
-        if ref is not None:
-            tx, ty = ref.foothold.tolist()
-        else:
-            tx, ty = sx, sy + (-0.25 if stance == LEFT else 0.25)
-        (px, py), (vx, vy) = robot.com_pos[:2].tolist(), robot.com_vel[:2].tolist()
-        cx, cy = px + vx / self.omega, py + vy / self.omega  # capture point
-        dx, dy = tx - cx, ty - cy
-        dist = math.hypot(dx, dy)
-        if dist > sc.max_foothold_offset:
-            k = sc.max_foothold_offset / dist
-            tx, ty = cx + dx * k, cy + dy * k
-        yaw = float(kin.rpy[2])
-        c, s = math.cos(yaw), math.sin(yaw)
-        if sc.recovery and st is not None:
-            tx, ty = self._recovery(st, stance, tx, ty, px, py, vx, vy, c, s)
-        rx, ry = tx - sx, ty - sy
-        fwd = c * rx + s * ry
-        lat = -s * rx + c * ry
-        fwd = min(max(fwd, -sc.max_step_length), sc.max_step_length)
-        sign = -1.0 if stance == LEFT else 1.0  # the swing foot's side
-        lat_abs = min(max(sign * lat, self.width_limits[0]), self.width_limits[1])
-        lat = sign * lat_abs
-        z = st.p_start[2] if st is not None else kin.foot_pos[swing, 2]
-        return np.array([sx + c * fwd - s * lat, sy + s * fwd + c * lat, z])
-
-    def _recovery(self, st, stance, tx, ty, px, py, vx, vy, c, s) -> tuple[float, float]:
-        """Recovery step: move the foothold (tx, ty) so the measured DCM, predicted to
-        touchdown with the stance foot's LIP, lies within the configured distances of it.
-
-        The shift is recomputed while s < recovery_freeze_s and held after (a foot target
-        that jumps just before touchdown would not land), reset at each step start.
-        """
-        sc = self.cfg.swing
-        key = (st.step_index, st.t_start)
-        if key != self._rec_key:
-            self._rec_key = key
-            self._rec_shift = (0.0, 0.0)
-            self._rec_reported = False
-        if st.s < sc.recovery_freeze_s:
-            pts = self.kin.point_pos
-            ax = 0.5 * (pts[2 * stance, 0] + pts[2 * stance + 1, 0])
-            ay = 0.5 * (pts[2 * stance, 1] + pts[2 * stance + 1, 1])
-            t_rem = max(0.0, (1.0 - st.s) / st.s_rate)
-            e = math.exp(self.omega * t_rem)
-            xx = ax + (px + vx / self.omega - ax) * e  # DCM at touchdown
-            xy = ay + (py + vy / self.omega - ay) * e
-            rx, ry = xx - tx, xy - ty
-            fwd = c * rx + s * ry  # DCM relative to the foothold, heading frame
-            lat = -s * rx + c * ry
-            sign = -1.0 if stance == LEFT else 1.0  # the swing foot's side
-            d_fwd = d_lat = 0.0
-            lim = sc.recovery_sagittal
-            if fwd > lim:
-                d_fwd = fwd - lim
-            elif fwd < -lim:
-                d_fwd = fwd + lim
-            out = sign * lat  # > 0: the DCM beyond the new foot, outward
-            if out > sc.recovery_outward:
-                d_lat = sign * (out - sc.recovery_outward)
-            elif out < -sc.recovery_inward:
-                d_lat = sign * (out + sc.recovery_inward)
-            self._rec_shift = (c * d_fwd - s * d_lat, s * d_fwd + c * d_lat)
-        sx, sy = self._rec_shift
-        if (sx or sy) and not self._rec_reported:
-            self._rec_reported = True
-            self._rec_events.append(
-                (
-                    "info",
-                    {
-                        "what": "recovery_step",
-                        "swing": int(st.swing),
-                        "step_index": int(st.step_index),
-                        "shift_x": round(sx, 4),
-                        "shift_y": round(sy, 4),
-                    },
-                )
-            )
-        self.info.foothold_shift = (sx, sy)
-        return tx + sx, ty + sy
-
-    def _safe(
-        self,
-        robot: RobotState,
-        tick: int,
-        seq: int,
-        events: list[tuple[str, dict]],
-        keep_state: bool = False,
-    ) -> tuple[MotorCommand, ControllerStatus, list[tuple[str, dict]]]:
-        """Damping command: tau_m = -kd * motor speed (the sim also damps in DAMPING mode)."""
-        self.n_safe += 1
-        qv = robot.qvel
-        tau_m = np.zeros(10)
-        if np.isfinite(qv).all():
-            qd_m = self.J_MJ_inv @ np.asarray(qv)[np.asarray(self.robot.dof_idx)]
-            tau_m = -self.cfg.safety.damping_kd * qd_m
-            lim = torque_speed_limit(qd_m)
-            np.clip(tau_m, -lim, lim, out=tau_m)
-        if not np.isfinite(tau_m).all():
-            tau_m = np.zeros(10)
-        self.info.safe = True
-        self.info.tau_motor = tau_m
-        cmd = MotorCommand(
-            seq=seq,
-            tick=tick,
-            t=tick * self.dt,
-            torque=tau_m,
-            state_tick=robot.tick,
-            mode=ControlMode.DAMPING,
-        )
-        status = ControllerStatus(
-            seq=seq, tick=tick, t=tick * self.dt, qp_status=QP_FAILED, state="fault"
-        )
-        return cmd, status, events
 
 
 def _finite(x: np.ndarray) -> bool:

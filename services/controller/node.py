@@ -79,14 +79,12 @@ class ControllerNode(Node):
             self.count("stale_reference")
         want_status = self.status_pub.wanted(tick)
         t0 = time.perf_counter()
-        cmd, status, events = self.core.step(
-            state, self._ref, tick, seq=self.cmd_pub.next_seq(), with_status=want_status
-        )
+        cmd, status, events = self.core.step(state, self._ref, tick, with_status=want_status)
         self.last_tick = tick
         dt = time.perf_counter() - t0
         out = Output(tick, cmd.t, [("motor_command", cmd)], events or [])
         if want_status and status is not None:
-            status = status.replace(seq=self.status_pub.next_seq(), tick_compute_time=dt)
+            status = status.replace(tick_compute_time=dt)
             out.messages.append(("controller_status", status))
         if self.core.faulted:
             if self.state != "faulted":

@@ -152,6 +152,7 @@ class HmiGatewayNode(Node):
 
     def _before_tick(self) -> bool:
         self._drain_events()
+        self._watchdog(time.monotonic())  # after the last packet's reply went out
         return True
 
     def _idle(self) -> None:
@@ -187,9 +188,7 @@ class HmiGatewayNode(Node):
             if self.state != "faulted":
                 self.set_state("active")
         self._human = v.human
-        return Output(
-            tick, messages=[("human_state", _with_seq(v.human, self.human_pub.next_seq()))]
-        )
+        return Output(tick, messages=[("human_state", v.human)])
 
     def _haptic_late(self, tick: int) -> None:
         self.core.fault = True  # the node base already raised the Event
@@ -208,7 +207,6 @@ class HmiGatewayNode(Node):
         out = core.last_output
         if self.sent_pub is not None and out is not None and tick % self._sent_every == 0:
             sent = HapticCommand(
-                seq=self.sent_pub.next_seq(),
                 tick=tick,
                 t=self._now(tick),
                 force=out.force,
@@ -218,7 +216,6 @@ class HmiGatewayNode(Node):
             msgs.append(("haptic_sent", sent))
         if self.stats.count % 64 == 0:  # Health reads node counters; copy ours in
             self._counters_to_health()
-        self._watchdog(time.monotonic())
         # lockstep: while faulted (or shutting down) the reply does not wait for the
         # reference (a HapticCommand already here is taken, and ignored)
         self.haptic_port.window = 0 if (core.fault or core.shutdown) else None
@@ -243,7 +240,7 @@ class HmiGatewayNode(Node):
                 break
             v = core.on_datagram(bytes(self._buf[:n]), addr, time.monotonic())
             if v.human is not None:
-                self.human_pub.put(_with_seq(v.human, self.human_pub.next_seq()))
+                self.human_pub.put(v.human)
                 sock_send(self.sock, core.reply(self._now(v.tick), v.human), addr)
             if core.last_output is not None and not core.last_output.force.any():
                 break
@@ -255,12 +252,6 @@ class HmiGatewayNode(Node):
     def on_stop(self) -> None:
         self._shutdown()
         self.sock.close()
-
-
-def _with_seq(human: HumanState, seq: int) -> HumanState:
-    """The HumanState as published, with the publisher's seq. The validator numbers its
-    HumanStates the same way (one per accepted packet), so this is almost never a copy."""
-    return human if human.seq == seq else human.replace(seq=seq)
 
 
 def sock_send(sock: socket.socket, data: bytes, addr: tuple) -> None:

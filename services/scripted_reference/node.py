@@ -40,7 +40,7 @@ class ScriptedReferenceNode(Node):
         elif not self.lockstep:
             prev = self.robot_port.inp.latest  # realtime: the newest, held
         ref = self.core.step(tick, prev)
-        return Output(tick, ref.t, [("reference", ref.replace(seq=self.ref_pub.next_seq()))])
+        return Output(tick, ref.t, [("reference", ref)])
 
     def handle_control(self, op: str, args: dict) -> dict:
         if op != "info":

@@ -81,8 +81,7 @@ class SimNode(Node):
         return False
 
     def _publish_state(self, tick: int) -> Output:
-        st = self.core.state()
-        return Output(tick, messages=[("robot_state", st.replace(seq=self.state_pub.next_seq()))])
+        return Output(tick, messages=[("robot_state", self.core.state())])
 
     def _command_late(self, tick: int) -> MotorCommand | None:
         """Lockstep: MotorCommand(k) did not come (a fault, already reported). Before the
