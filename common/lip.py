@@ -164,6 +164,17 @@ def p1_xh_for_speed(v: float, omega: float, t_ssp: float, t_dsp: float) -> float
     return x_star * (1.0 + sigma1 / omega)
 
 
+def p1_start_dcm(v: float, omega: float, t_ssp: float, t_dsp: float) -> float:
+    """DCM relative to the stance foot at the start of an SSP of the P1 orbit of mean speed v.
+
+    The orbit starts its SSP at (-x*, sigma1 x*) with x* = v (T_S + T_D) / (2 + T_D sigma1)
+    (``p1_xh_for_speed``), so its DCM there is x* (sigma1 / omega - 1): the next-step DCM
+    a walker on that orbit lands with, ahead of its new foot when v > 0."""
+    sigma1 = orbital_slope(omega, t_ssp)
+    x_star = v * (t_ssp + t_dsp) / (2.0 + t_dsp * sigma1)
+    return dcm(-x_star, sigma1 * x_star, omega)
+
+
 # -- deadbeat step controller -------------------------------------------------------------
 def deadbeat_gain(
     omega: float, t_ssp: float, t_dsp: float, speed_ratio: float = 1.0

@@ -160,6 +160,22 @@ def test_p1_speed_and_its_inverse(v):
     assert distance / (T_SSP + T_DSP) == pytest.approx(v, abs=1e-9)
 
 
+@pytest.mark.parametrize("v", [-0.2, 0.0, 0.2, 0.4])
+def test_p1_start_dcm_is_the_orbits_dcm_at_lift_off(v):
+    """The P1 orbit of speed v, walked one step: the DCM over the new foot at its SSP
+    start is p1_start_dcm; the robot's orbit (omega_R) needs less than the pilot's
+    (omega_H) at the same speed and timing."""
+    x_h = lip.p1_xh_for_speed(v, OMEGA_R, T_SSP, T_DSP)
+    x_star, xd_star = lip.p1_target_hlip(x_h, OMEGA_R, T_SSP, T_DSP)
+    x, xd = lip.dsp_flow(x_star, xd_star, T_DSP)
+    x, xd = lip.reset_d2s(x, xd, lip.p1_step_length(x_star, xd_star, T_DSP))
+    d = lip.p1_start_dcm(v, OMEGA_R, T_SSP, T_DSP)
+    assert d == pytest.approx(lip.dcm(x, xd, OMEGA_R), abs=1e-12)
+    assert d == pytest.approx(lip.dcm(-x_star, xd_star, OMEGA_R), abs=1e-12)
+    if v > 0:
+        assert 0.0 < d < lip.p1_start_dcm(v, OMEGA_H, T_SSP, T_DSP)
+
+
 def test_p1_speed_grows_with_x_h_and_is_sane_for_the_pilot():
     x_h = lip.p1_xh_for_speed(0.3, OMEGA_H, T_SSP, T_DSP)
     assert 0.05 < x_h < 0.3  # a lean of about 14 cm for 0.3 m/s: plausible on the HMI

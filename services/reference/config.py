@@ -84,6 +84,15 @@ class FootholdConfig:
     # holds for 7 of 12 drawn pilots in lockstep instead of 3, 11 of 12 with the
     # controller's blend.landing = "contact" (docs/results.md); None: no cap
     max_next_dcm: float | None = 0.03
+    # "robot_orbit": the cap is at least the robot's own P1 orbit's next-step DCM
+    # (lip.p1_start_dcm, omega_R, the estimated T_SSP / T_DSP) at the speed of the HWR's
+    # target orbit (the pilot's lean, scaled): the scaled HWR's next-step DCM is for
+    # omega_H, the robot's orbit at the same speed and step timing needs less (0.028 m
+    # at 0.2 m/s, 0.055 m at 0.4 m/s for the scenarios' gait), and a fixed 0.03 m below
+    # the robot's orbit lands each foot ahead of it: at 0.4 m/s the CoM starts each SSP
+    # 0.10 m behind its stance foot, on the heel, and the robot falls (fast, long-walk;
+    # docs/results.md, "Short steps, thirteenth session"). "fixed": max_next_dcm alone
+    next_dcm_cap: Literal["fixed", "robot_orbit"] = "robot_orbit"
     # a stop or a reversal: the robot's DCM at the start of its next step may lie at most
     # this far behind the new stance foot when the robot moves forward (ahead of it when
     # it moves backward) [m]. The pilot brakes a step by stepping past its capture point

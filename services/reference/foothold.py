@@ -141,7 +141,11 @@ class FootholdPlanner:
             width_r = sc.length * width_h
         scaled_next = sc.length * hwr.next_step_dcm()
         if fc.max_next_dcm is not None:
-            scaled_next = min(scaled_next, fc.max_next_dcm)
+            cap = fc.max_next_dcm
+            if fc.next_dcm_cap == "robot_orbit":  # the robot's own orbit at the pilot's speed
+                v_r = sc.vel(lip.p1_speed(hwr.x_star, hwr.xd_star, hwr.omega, g.t_ssp, g.t_dsp))
+                cap = max(cap, lip.p1_start_dcm(v_r, self.omega_r, g.t_ssp, g.t_dsp))
+            scaled_next = min(scaled_next, cap)
         if fc.max_overstep is not None and robot_ok:
             # no step past the capture point by more than max_overstep in the direction
             # the robot moves: line feet have no ankle torque to brake with
