@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.closed_loop import run_scenario
+from deploy.closed_loop import run_scenario
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 

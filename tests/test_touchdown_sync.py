@@ -9,7 +9,7 @@ import pytest
 from common.config import load
 from common.messages import Phase
 from services.controller.config import ControllerConfig
-from tests.closed_loop import run_scenario
+from deploy.closed_loop import run_scenario
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 

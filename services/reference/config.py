@@ -117,8 +117,10 @@ class FootholdConfig:
     # at 0.2 m/s, 0.055 m at 0.4 m/s for the scenarios' gait), and a fixed 0.03 m below
     # the robot's orbit lands each foot ahead of it: at 0.4 m/s the CoM starts each SSP
     # 0.10 m behind its stance foot, on the heel, and the robot falls (fast, long-walk;
-    # docs/results.md, "Short steps, thirteenth session"). "fixed": max_next_dcm alone
-    next_dcm_cap: Literal["fixed", "robot_orbit"] = "robot_orbit"
+    # docs/results.md, "Short steps, thirteenth session"). "fixed": max_next_dcm alone, the
+    # default: in realtime "robot_orbit" let drawn pilot 2's long-dsp fall in 2 of 3 runs
+    # (0 of 2 with "fixed"; its frontal DCM error 0.031 -> 0.044 in lockstep)
+    next_dcm_cap: Literal["fixed", "robot_orbit"] = "fixed"
     # a stop or a reversal: the robot's DCM at the start of its next step may lie at most
     # this far behind the new stance foot when the robot moves forward (ahead of it when
     # it moves backward) [m]. The pilot brakes a step by stepping past its capture point

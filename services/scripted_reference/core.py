@@ -76,7 +76,6 @@ class ScriptedReference:
     def __init__(self, cfg: ScriptedConfig, robot0: RobotState) -> None:
         self.cfg = cfg
         self.omega = lip.lip_omega(cfg.g, cfg.lip_height)
-        self.seq = 0
         self.step_index = 0
         self.stance = LEFT
         self.phase = Phase.DSP
@@ -277,9 +276,7 @@ class ScriptedReference:
         phase = r["phase"]
         T = self.t_ssp_est if phase == Phase.SSP else c.t_dsp
         s = min(self.t_phase / T, 1.0) if self.mode == "walk" else 0.0
-        self.seq += 1
         ref = Reference(
-            seq=self.seq,
             tick=tick,
             t=t,
             phase=phase,
