@@ -115,10 +115,10 @@ def test_local_bus_hands_the_object_to_the_process_and_zenoh_carries_it_to_other
     remote = Subscription(other, producer.keys.motor_command, MotorCommand)
     try:
         time.sleep(0.5)  # the remote subscription reaches the producer's session
-        msg = MotorCommand(tick=7, torque=np.arange(10.0))
+        msg = MotorCommand(seq=1, tick=7, torque=np.arange(10.0))  # the publisher's first seq
         producer.pub.put(msg)
         got = consumer.cmd_in.poll()
-        assert got is msg  # no encode, no decode: the same immutable message
+        assert got is msg  # no encode, no decode, no copy: the same immutable message
         assert consumer.cmd_in.poll() is None  # once, not again through Zenoh
         deadline = time.monotonic() + 2.0
         far: list[MotorCommand] = []
