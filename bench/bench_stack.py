@@ -99,7 +99,7 @@ def _host_speed_ms() -> float:
     return best * 1e3
 
 
-ONE_PROCESS = "one process, no Zenoh"  # deploy/closed_loop.py: every core in one loop
+ONE_PROCESS = "one thread, no Zenoh traffic"  # deploy/closed_loop.py: every node on one thread
 
 
 def _one_process_rtf(scenario: str) -> float:
