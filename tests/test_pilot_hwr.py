@@ -89,8 +89,8 @@ def test_with_the_robot_in_the_loop_the_pilot_feels_it_and_keeps_it_on_the_targe
     it feels is zero. Here the whole loop runs (deploy/closed_loop.py): the reference makes
     the haptic force from the real RobotState of the MuJoCo robot, and the pilot, feeling
     it and watching the robot, keeps the robot on the target."""
-    from services.pilot.scenario import TargetTrajectory, load_scenario
     from deploy.closed_loop import run_scenario
+    from services.pilot.scenario import TargetTrajectory, load_scenario
 
     res = run_scenario("velocity-tracking")
     assert not res.fell

@@ -8,8 +8,8 @@ import pytest
 
 from common.config import load
 from common.messages import Phase
-from services.controller.config import ControllerConfig
 from deploy.closed_loop import run_scenario
+from services.controller.config import ControllerConfig
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
