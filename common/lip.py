@@ -278,6 +278,39 @@ def p2_step(
     return u_nominal + gain * (k1 * (y_minus - y_star) + k2 * (yd_minus - yd_star))
 
 
+def p2_orbit_dcm(
+    omega: float,
+    t_ssp: float,
+    t_dsp: float,
+    step_width: float,
+    h: float,
+    speed_ratio: float = 1.0,
+    dt: float = 0.001,
+) -> np.ndarray:
+    """The normalised lateral DCM (y + yd / omega) / h of the P2 orbit over one period (two
+    steps, world y, feet at +-width / 2), sampled every dt from a touchdown that ends a
+    left-stance SSP: the orbit a walker at this timing and width swings on, for comparing
+    the robot's with the scaled pilot's (docs/reference.md, "The frontal error")."""
+    y, yd = p2_orbit(omega, t_ssp, t_dsp, step_width, LEFT, speed_ratio)
+    y += 0.5 * step_width  # world y; the next SSP is on the right foot at -width / 2
+    b, n_d, n_s = speed_ratio, round(t_dsp / dt), round(t_ssp / dt)
+    half = np.empty(n_d + n_s)
+    for i in range(n_d):  # the DSP's velocity falls linearly to b times its start
+        t = i * dt
+        half[i] = (
+            y
+            + yd * t * (1.0 + 0.5 * (b - 1.0) * t / t_dsp)
+            + yd * (1.0 + (b - 1.0) * t / t_dsp) / omega
+        )
+    y, yd = y + 0.5 * (1.0 + b) * yd * t_dsp, b * yd
+    x0 = y + 0.5 * step_width  # relative to the right foot
+    for i in range(n_s):
+        x, xd = ssp_flow(x0, yd, omega, i * dt)
+        half[n_d + i] = x - 0.5 * step_width + xd / omega
+    half /= h
+    return np.concatenate([half, -half])  # the left-stance half is the mirror image
+
+
 # -- human -> robot scaling ---------------------------------------------------------------
 def scale_length(x_h: float, h_h: float, h_r: float) -> float:
     """A pilot length scaled to the robot: x_R = x_H h_R / h_H."""

@@ -200,6 +200,26 @@ def _dcm_errors(robot: Series | None, ref: Series | None, h: float, w: float) ->
     return out
 
 
+def error_parts(robot: np.ndarray, ref: np.ndarray) -> dict[str, float]:
+    """A tracking error split into the part a gain on the reference explains and the rest.
+
+    With robot = g ref + n (g by least squares on the de-meaned signals, n uncorrelated
+    with ref): err^2 = mean^2 + (g - 1)^2 var(ref) + var(n). For the frontal DCM, g is how
+    much farther than the scaled pilot the robot swings, and n its motion off that shape
+    (docs/reference.md, "The frontal error")."""
+    r, d = np.asarray(robot, float), np.asarray(ref, float)
+    rc, dc = r - r.mean(), d - d.mean()
+    gain = float(np.dot(rc, dc) / np.dot(dc, dc))
+    return {
+        "rms": float(np.sqrt(np.mean((r - d) ** 2))),
+        "mean": float(np.mean(r - d)),
+        "gain": gain,
+        "correlation": float(np.corrcoef(rc, dc)[0, 1]),
+        "amplitude_rms": abs(gain - 1.0) * float(dc.std()),
+        "residual_rms": float((rc - gain * dc).std()),
+    }
+
+
 def touchdown_sync(events: list[dict[str, Any]]) -> dict[str, float]:
     pilot = [e for e in events if e["kind"] == "touchdown" and e["source"] == "reference"]
     # The reference names the foot that landed by the new stance side; the robot by side.

@@ -259,6 +259,25 @@ def test_p2_step_gain_zero_is_the_foot_width_rule():
         assert lip.p2_step(0.3, 1.0, side, OMEGA_R, T_SSP, T_DSP, 0.1, gain=0.0) == sign * 0.1
 
 
+@pytest.mark.parametrize("ratio", [1.0, 0.74])
+def test_p2_orbit_dcm_swings_as_far_as_the_orbit_says(ratio):
+    w, t_s, t_d, width, h = OMEGA_R, 0.205, 0.176, 0.144, 0.58
+    xi = lip.p2_orbit_dcm(w, t_s, t_d, width, h, ratio)
+    n = len(xi) // 2
+    assert len(xi) == 2 * (round(t_s * 1000) + round(t_d * 1000))
+    np.testing.assert_allclose(xi[n:], -xi[:n])  # the other foot's step is the mirror image
+    # periodic: the last sample leads into the first by one sample's change at most
+    assert abs(xi[-1] - xi[0]) <= 1.5 * np.max(np.abs(np.diff(xi)))
+    if ratio == 1.0:
+        # by hand: a = w / (2 + T_D sigma2) inside the stance foot, speed sigma2 a at the SSP
+        # start, so the DCM lies a (1 - tanh(omega T_S / 2)) inside it, at its farthest out
+        th = math.tanh(w * t_s / 2.0)
+        a = width / (2.0 + t_d * w * th)
+        assert np.max(np.abs(xi)) == pytest.approx((width / 2.0 - a * (1.0 - th)) / h, rel=1e-9)
+    # a narrower orbit swings less, in proportion (the orbit is linear in the width)
+    np.testing.assert_allclose(lip.p2_orbit_dcm(w, t_s, t_d, 0.12, h, ratio), xi * 0.12 / width)
+
+
 def test_scaling_helpers_preserve_normalised_dcm():
     x_h, xd_h, h_h, h_r = 0.12, 0.4, 1.05, 0.58
     x_r = lip.scale_length(x_h, h_h, h_r)

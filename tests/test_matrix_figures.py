@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from deploy.matrix import stop_overshoot
+from deploy.metrics import error_parts
 from services.pilot.scenario import TargetTrajectory, load_scenario
 
 
@@ -76,3 +77,17 @@ def test_matrix_settings_are_split_per_service_and_a_malformed_one_fails_before_
     with pytest.raises(ValueError, match="SERVICE"):
         run_matrix(1, ["velocity-tracking"], out=tmp_path, sets=["nonsense"])
     assert not any(tmp_path.iterdir())
+
+
+def test_error_parts_split_a_gain_from_what_is_off_its_shape() -> None:
+    t = np.arange(0.0, 7.6, 0.001)  # whole periods of both
+    ref = 0.02 * np.sin(2.0 * np.pi * t / 0.76)
+    off = 0.01 * np.sin(2.0 * np.pi * t / 0.19)  # uncorrelated with ref over whole periods
+    p = error_parts(1.8 * ref + off + 0.003, ref)
+    assert p["gain"] == pytest.approx(1.8, abs=1e-3)
+    assert p["mean"] == pytest.approx(0.003, abs=1e-6)
+    assert p["amplitude_rms"] == pytest.approx(0.8 * ref.std(), rel=1e-3)
+    assert p["residual_rms"] == pytest.approx(off.std(), rel=1e-3)
+    assert p["rms"] ** 2 == pytest.approx(
+        p["mean"] ** 2 + p["amplitude_rms"] ** 2 + p["residual_rms"] ** 2, rel=1e-3
+    )

@@ -13,7 +13,7 @@ from common import lip
 from common.messages import LEFT, RIGHT, HapticFlags, HumanState, RobotState
 from services.reference.bilateral import BilateralLaw, saturate
 from services.reference.config import ReferenceConfig
-from services.reference.foothold import lateral_step, sagittal_step
+from services.reference.foothold import WalkSpeed, lateral_step, next_dcm_cap, sagittal_step
 from services.reference.scaling import Scaling
 from tests.reference_helpers import walking_core
 
@@ -129,6 +129,34 @@ def test_sagittal_foothold_makes_the_next_step_dcm_match_the_scaled_hwr():
     assert lip.dcm(x_next, xd_next, W_R) == pytest.approx(target, abs=1e-12)
     assert sagittal_step(0.3, 3.0, 0.2, W_R, t_dsp, 0.0, max_step=0.5) == 0.5  # saturated
 
+
+
+def test_next_dcm_cap_is_the_robots_own_orbit_when_it_walks_faster():
+    t_s, t_d = 0.242, 0.138  # the scenarios' gait as detected
+    # by hand: x* = v (T_S + T_D) / (2 + T_D sigma1), its DCM at SSP start x* (sigma1/w - 1)
+    sigma1 = W_R / math.tanh(W_R * t_s / 2.0)
+    x_star = 0.4 * (t_s + t_d) / (2.0 + t_d * sigma1)
+    at_04 = x_star * (sigma1 / W_R - 1.0)
+    assert at_04 == pytest.approx(0.055, abs=0.001)  # docs/results.md, "Short steps"
+    assert next_dcm_cap(0.03, 0.4, W_R, t_s, t_d) == pytest.approx(at_04)
+    assert next_dcm_cap(0.03, 0.1, W_R, t_s, t_d) == 0.03  # slower: the fixed cap
+    assert next_dcm_cap(0.03, -0.4, W_R, t_s, t_d) == 0.03  # backward: no forward orbit
+    assert next_dcm_cap(0.03, None, W_R, t_s, t_d) == 0.03  # "fixed"
+
+
+def test_walk_speed_is_a_first_order_lag_of_the_robots_speed():
+    w = WalkSpeed(tau=0.4)
+    for k in range(401):  # 0.4 s at 1 kHz of 0.3 m/s after standing
+        w.observe(0.3, k * 0.001)
+    assert w.value == pytest.approx(0.3 * (1.0 - math.exp(-1.0)), rel=2e-3)
+    # a speed that swings within a step (the P1 orbit's) averages out
+    w = WalkSpeed(tau=0.4)
+    for k in range(4000):
+        w.observe(0.3 + 0.1 * math.sin(2.0 * math.pi * k * 0.001 / 0.38), k * 0.001)
+    assert w.value == pytest.approx(0.3, abs=0.02)
+    # after a gap of a time constant or more (a stalled input), the newest speed is it
+    w.observe(0.0, 100.0)
+    assert w.value == pytest.approx(0.0, abs=1e-9)
 
 def test_lateral_foothold_paper_rule_and_saturation():
     assert ReferenceConfig().foothold.lateral_gain == 1.0  # default: with the correction

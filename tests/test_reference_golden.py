@@ -4,7 +4,10 @@ change a single bit of what ReferenceCore.step returns.
 Each run is digested (sha256) over every field of every tick's Reference and HapticCommand
 and over the tick's events, packed exactly (floats as their bytes, events by repr). The
 digests in tests/data/reference_golden.json were made by the code before the core was
-split into modes.py / gait.py / frontal.py (issue 16).
+split into modes.py / gait.py / frontal.py (issue 16). Three (open-loop
+lingering_hold_disabled, closed-loop long-dsp and stop) were regenerated in the fourteenth
+session for the new default `foothold.next_dcm_cap = "robot_speed"`; with "fixed" all
+match the old ones.
 
 Two kinds of runs:
 - open loop (fast): the scripted pilot of tests/test_reference_core.py, with no robot, a

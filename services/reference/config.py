@@ -110,17 +110,16 @@ class FootholdConfig:
     # holds for 7 of 12 drawn pilots in lockstep instead of 3, 11 of 12 with the
     # controller's blend.landing = "contact" (docs/results.md); None: no cap
     max_next_dcm: float | None = 0.03
-    # "robot_orbit": the cap is at least the robot's own P1 orbit's next-step DCM
-    # (lip.p1_start_dcm, omega_R, the estimated T_SSP / T_DSP) at the speed of the HWR's
-    # target orbit (the pilot's lean, scaled): the scaled HWR's next-step DCM is for
-    # omega_H, the robot's orbit at the same speed and step timing needs less (0.028 m
-    # at 0.2 m/s, 0.055 m at 0.4 m/s for the scenarios' gait), and a fixed 0.03 m below
-    # the robot's orbit lands each foot ahead of it: at 0.4 m/s the CoM starts each SSP
-    # 0.10 m behind its stance foot, on the heel, and the robot falls (fast, long-walk;
-    # docs/results.md, "Short steps, thirteenth session"). "fixed": max_next_dcm alone, the
-    # default: in realtime "robot_orbit" let drawn pilot 2's long-dsp fall in 2 of 3 runs
-    # (0 of 2 with "fixed"; its frontal DCM error 0.031 -> 0.044 in lockstep)
-    next_dcm_cap: Literal["fixed", "robot_orbit"] = "fixed"
+    # The cap is at least the robot's own P1 orbit's next-step DCM (lip.p1_start_dcm,
+    # omega_R, the estimated T_SSP / T_DSP) at a speed: a fixed 0.03 m below the robot's
+    # orbit lands each foot ahead of it, and at 0.4 m/s the CoM starts each SSP 0.10 m
+    # behind its stance foot, on the heel, and the robot falls (fast, long-walk;
+    # docs/results.md, "Short steps"). "robot_speed" (default): at the robot's own speed,
+    # averaged over walk_speed_tau; "robot_orbit": at the speed of the HWR's target orbit,
+    # which runs ahead while the pilot lingers in a DSP (drawn pilot 2's long-dsp fell in
+    # realtime, 2 of 3 runs); "fixed": max_next_dcm alone (the twelfth session's)
+    next_dcm_cap: Literal["fixed", "robot_orbit", "robot_speed"] = "robot_speed"
+    walk_speed_tau: float = 0.4  # s
     # a stop or a reversal: the robot's DCM at the start of its next step may lie at most
     # this far behind the new stance foot when the robot moves forward (ahead of it when
     # it moves backward) [m]. The pilot brakes a step by stepping past its capture point
@@ -145,9 +144,9 @@ class FootholdConfig:
     def __post_init__(self) -> None:
         check_table(
             self, "foothold.", max_step=POSITIVE, lateral_gain=(0, None),
-            max_next_dcm=(0, None), max_overstep=(0, None), min_width=POSITIVE,
-            max_width=POSITIVE, dsp_ratio_window=(1, None), dsp_ratio_min_speed=(0, None),
-            dsp_ratio_max_s=POSITIVE,
+            max_next_dcm=(0, None), walk_speed_tau=POSITIVE, max_overstep=(0, None),
+            min_width=POSITIVE, max_width=POSITIVE, dsp_ratio_window=(1, None),
+            dsp_ratio_min_speed=(0, None), dsp_ratio_max_s=POSITIVE,
         )  # fmt: skip
         check_order(self, "foothold.", "min_width", "max_width")
         lo, hi = self.dsp_ratio_bounds

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import statistics
 from collections import deque
+from dataclasses import dataclass
 
 from common import lip
 from common.messages import LEFT, Phase
@@ -98,6 +99,27 @@ class DspSpeedRatio:
             self._start = None
 
 
+def next_dcm_cap(cap: float, v: float | None, omega_r: float, t_ssp: float, t_dsp: float) -> float:
+    """The most the robot's DCM may lie ahead of its new foot at its next lift-off: ``cap``,
+    or the robot's own P1 orbit's at speed v if that is more (v None: ``cap``)."""
+    return cap if v is None else max(cap, lip.p1_start_dcm(v, omega_r, t_ssp, t_dsp))
+
+
+@dataclass(slots=True)
+class WalkSpeed:
+    """The robot's forward speed, low-passed over ``tau`` (about a step: the P1 orbit's
+    speed swings within a step, its mean does not)."""
+
+    tau: float
+    value: float = 0.0
+    t_last: float | None = None
+
+    def observe(self, v: float, t: float) -> None:
+        dt = 0.0 if self.t_last is None else min(max(t - self.t_last, 0.0), self.tau)
+        self.value += dt / self.tau * (v - self.value)
+        self.t_last = t
+
+
 class FootholdPlanner:
     """The next swing-foot touchdown (world x, y): planned every SSP tick, held in DSP."""
 
@@ -124,6 +146,7 @@ class FootholdPlanner:
         # the DSP speed ratio is the robot's, not the walk's: it survives a reset
         self.foothold = (0.0, 0.0)  # next touchdown (world x, y)
         self.foothold_set = False
+        self.walk_speed = WalkSpeed(self.cfg.foothold.walk_speed_tau)
 
     def step(
         self, robot_ok: bool, ox: float, oy: float, width_h: float, transition: int, t: float
@@ -131,6 +154,8 @@ class FootholdPlanner:
         hwr, sc, fc, inp, g = self.hwr, self.scaling, self.cfg.foothold, self.inputs, self.gait
         if robot_ok and transition:
             self.dsp_ratio.observe(transition, inp.r_vel[1], t)
+        if robot_ok:
+            self.walk_speed.observe(inp.r_vel[0], t)
         if hwr.phase != Phase.SSP and self.foothold_set:
             return self.foothold
         stance = hwr.stance
@@ -141,10 +166,12 @@ class FootholdPlanner:
             width_r = sc.length * width_h
         scaled_next = sc.length * hwr.next_step_dcm()
         if fc.max_next_dcm is not None:
-            cap = fc.max_next_dcm
-            if fc.next_dcm_cap == "robot_orbit":  # the robot's own orbit at the pilot's speed
-                v_r = sc.vel(lip.p1_speed(hwr.x_star, hwr.xd_star, hwr.omega, g.t_ssp, g.t_dsp))
-                cap = max(cap, lip.p1_start_dcm(v_r, self.omega_r, g.t_ssp, g.t_dsp))
+            v_orbit = None  # "fixed"
+            if fc.next_dcm_cap == "robot_speed" and robot_ok:
+                v_orbit = self.walk_speed.value
+            elif fc.next_dcm_cap == "robot_orbit":  # at the HWR's target orbit's speed
+                v_orbit = sc.vel(lip.p1_speed(hwr.x_star, hwr.xd_star, hwr.omega, g.t_ssp, g.t_dsp))
+            cap = next_dcm_cap(fc.max_next_dcm, v_orbit, self.omega_r, g.t_ssp, g.t_dsp)
             scaled_next = min(scaled_next, cap)
         if fc.max_overstep is not None and robot_ok:
             # no step past the capture point by more than max_overstep in the direction
