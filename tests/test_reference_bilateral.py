@@ -130,7 +130,6 @@ def test_sagittal_foothold_makes_the_next_step_dcm_match_the_scaled_hwr():
     assert sagittal_step(0.3, 3.0, 0.2, W_R, t_dsp, 0.0, max_step=0.5) == 0.5  # saturated
 
 
-
 def test_next_dcm_cap_is_the_robots_own_orbit_when_it_walks_faster():
     t_s, t_d = 0.242, 0.138  # the scenarios' gait as detected
     # by hand: x* = v (T_S + T_D) / (2 + T_D sigma1), its DCM at SSP start x* (sigma1/w - 1)
@@ -157,6 +156,7 @@ def test_walk_speed_is_a_first_order_lag_of_the_robots_speed():
     # after a gap of a time constant or more (a stalled input), the newest speed is it
     w.observe(0.0, 100.0)
     assert w.value == pytest.approx(0.0, abs=1e-9)
+
 
 def test_lateral_foothold_paper_rule_and_saturation():
     assert ReferenceConfig().foothold.lateral_gain == 1.0  # default: with the correction
