@@ -29,6 +29,10 @@ from common.toml_writer import dumps_toml
 log = logging.getLogger("telelocomotion.process")
 
 LOOP_JOIN_S = 1.5  # s a stopped node's loop gets to return before the process leaves
+# s a session's close may take before the process leaves without it: zenoh's close can
+# block (a router's with the lowlatency transport, eclipse-zenoh/zenoh#1267; seen once
+# here in CI, the router SIGKILLed 5 s after its SIGTERM with every peer already gone)
+CLOSE_TIMEOUT_S = 2.0
 
 
 @dataclass
@@ -126,10 +130,29 @@ def run_process(members: Sequence[Member]) -> int:
         with contextlib.suppress(Exception):
             sys.stdout.flush()
         os._exit(1)
+    code = max(node.exit_code for node in nodes)
     if session is not None:
+        close_bounded(session, name, code)
+    return code
+
+
+def close_bounded(session: Any, who: str, exit_code: int = 0) -> None:
+    """Close a Zenoh session; if the close is still blocked after CLOSE_TIMEOUT_S, leave
+    the process now with ``exit_code`` (interpreter shutdown would wait on it)."""
+    done = threading.Event()
+
+    def close() -> None:
         with contextlib.suppress(Exception):
             session.close()
-    return max(node.exit_code for node in nodes)
+        done.set()
+
+    threading.Thread(target=close, name=f"{who}-close", daemon=True).start()
+    if not done.wait(CLOSE_TIMEOUT_S):
+        print(f"{who}: session close blocked for {CLOSE_TIMEOUT_S} s; exiting without it",
+              file=sys.stderr, flush=True)  # fmt: skip
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+        os._exit(exit_code)
 
 
 def pin_cpus(cpus: Sequence[int], who: str) -> None:

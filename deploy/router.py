@@ -29,7 +29,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run(args: argparse.Namespace) -> int:
     """Listen until SIGTERM or SIGINT; exit 0 then (1: cannot listen, 2: config error)."""
     from common.config import ConfigError, ServiceConfig, load
-    from common.process import stop_with_parent
+    from common.process import close_bounded, stop_with_parent
     from common.runtime.session import open_router
 
     stop = threading.Event()
@@ -53,9 +53,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"router: cannot listen on {listen}: {exc}", file=sys.stderr)
         return 1
     print(f"router: listening on {', '.join(listen)}", flush=True)
-    with session:
+    try:
         while not stop.wait(0.1):
             pass
+    finally:
+        close_bounded(session, "router")
     return 0
 
 

@@ -555,3 +555,35 @@ def test_subprocess_node_with_a_wedged_loop_still_exits(make_cfg, router_endpoin
         assert "did not stop" in err
         assert LOOP_JOIN_S - 0.1 < elapsed < LOOP_JOIN_S + 2.0, elapsed
         assert wait_until(lambda: "echo" not in watch.update(), timeout=2.0)
+
+
+@pytest.mark.parametrize("blocks", [True, False])
+def test_a_blocked_session_close_does_not_hold_the_process(blocks: bool) -> None:
+    """zenoh's close can block (eclipse-zenoh/zenoh#1267): the process leaves after the
+    bound with the exit code it had; a close that returns lets the process go on."""
+    from common.process import CLOSE_TIMEOUT_S
+
+    code = (
+        "import threading, sys\n"
+        "from common.process import close_bounded\n"
+        "class Session:\n"
+        "    def close(self):\n"
+        f"        threading.Event().wait() if {blocks} else None\n"
+        "close_bounded(Session(), 'probe', 3)\n"
+        "print('went on', flush=True)\n"
+        "sys.exit(0)\n"
+    )
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=CLOSE_TIMEOUT_S + 10,
+        cwd=Path(__file__).resolve().parents[1],
+    )  # fmt: skip
+    elapsed = time.monotonic() - t0
+    if blocks:
+        assert proc.returncode == 3, proc.stderr
+        assert "session close blocked" in proc.stderr
+        assert "went on" not in proc.stdout
+        assert elapsed > CLOSE_TIMEOUT_S - 0.1
+    else:
+        assert proc.returncode == 0, proc.stderr
+        assert "went on" in proc.stdout
