@@ -10,6 +10,7 @@ thread of its own; the process ends when any loop ends, or on SIGTERM/SIGINT.
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import gc
 import logging
 import os
@@ -19,7 +20,7 @@ import sys
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 from common import config as config_mod
 from common.config import ServiceConfig
@@ -33,6 +34,11 @@ LOOP_JOIN_S = 1.5  # s a stopped node's loop gets to return before the process l
 # block (a router's with the lowlatency transport, eclipse-zenoh/zenoh#1267; seen once
 # here in CI, the router SIGKILLed 5 s after its SIGTERM with every peer already gone)
 CLOSE_TIMEOUT_S = 2.0
+# s from the start of a stop to the process's end, whatever holds it: a hang that keeps the
+# GIL (where neither the join nor the close bound can run) or one in interpreter shutdown.
+# Below the launcher's 5 s stop grace, so the log gets every thread's traceback and the
+# process ends with code 1 instead of a bare SIGKILL (seen once in CI: the recorder, -9).
+EXIT_WATCHDOG_S = 4.0
 
 
 @dataclass
@@ -50,7 +56,9 @@ class Member:
 
 def run_process(members: Sequence[Member]) -> int:
     """Parse and validate every member's config, set the process up, run the nodes until
-    one loop ends or a signal comes, then stop them all. Returns the exit code."""
+    one loop ends or a signal comes, then stop them all and leave the process (``leave``).
+    Returns only the exit code of a process whose nodes never ran (a config error,
+    ``--print-config``)."""
     from common.runtime.service import load_service_config, service_argparser
     from common.runtime.session import open_session
 
@@ -117,6 +125,7 @@ def run_process(members: Sequence[Member]) -> int:
     # The main thread stays in Python so that signal handlers run promptly.
     while all(t.is_alive() for t in threads) and not stop.is_set():
         stop.wait(0.05)
+    arm_exit_watchdog()
     for node in nodes:
         node.stop()
     for t in threads:
@@ -133,7 +142,25 @@ def run_process(members: Sequence[Member]) -> int:
     code = max(node.exit_code for node in nodes)
     if session is not None:
         close_bounded(session, name, code)
-    return code
+    leave(code)
+
+
+def leave(code: int) -> NoReturn:
+    """End the process now, after an orderly teardown: every node closed, its files too.
+    Interpreter shutdown has nothing left to do but run native extensions' teardown,
+    where a hang (a library's runtime joining a thread that waits for the GIL) is out of
+    our hands; so it is skipped."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
+
+
+def arm_exit_watchdog(seconds: float = EXIT_WATCHDOG_S) -> None:
+    """End the process in ``seconds`` from now, after writing every thread's traceback to
+    stderr. faulthandler's timer is a C thread: it fires even while the GIL is held."""
+    faulthandler.dump_traceback_later(seconds, exit=True)
 
 
 def close_bounded(session: Any, who: str, exit_code: int = 0) -> None:

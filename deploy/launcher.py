@@ -195,6 +195,7 @@ def run_main(args: argparse.Namespace) -> int:
     print(
         f"run ended: {result.reason} (wall {result.wall_time_s:.1f} s); exit codes "
         + ", ".join(f"{k}={v}" for k, v in result.exit_codes.items())
+        + _slowest_stop(result.stop_s)
     )
     from deploy.report import write_report
 
@@ -340,6 +341,13 @@ def up_main(args: argparse.Namespace) -> int:
         "`telelocomotion down`"
     )
     return 0
+
+
+def _slowest_stop(stop_s: dict[str, float]) -> str:
+    if not stop_s:
+        return ""
+    name = max(stop_s, key=stop_s.__getitem__)
+    return f"; slowest stop {name} {stop_s[name]:.2f} s"
 
 
 def add_down_arguments(p: argparse.ArgumentParser) -> None:

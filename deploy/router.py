@@ -29,7 +29,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run(args: argparse.Namespace) -> int:
     """Listen until SIGTERM or SIGINT; exit 0 then (1: cannot listen, 2: config error)."""
     from common.config import ConfigError, ServiceConfig, load
-    from common.process import close_bounded, stop_with_parent
+    from common.process import arm_exit_watchdog, close_bounded, leave, stop_with_parent
     from common.runtime.session import open_router
 
     stop = threading.Event()
@@ -57,8 +57,9 @@ def run(args: argparse.Namespace) -> int:
         while not stop.wait(0.1):
             pass
     finally:
+        arm_exit_watchdog()
         close_bounded(session, "router")
-    return 0
+    leave(0)
 
 
 if __name__ == "__main__":

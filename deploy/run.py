@@ -47,6 +47,7 @@ class RunResult:
     out: Path
     cpu_s: dict[str, float] = field(default_factory=dict)
     started: bool = True  # the clocks started (False: nothing ran, there is nothing to report)
+    stop_s: dict[str, float] = field(default_factory=dict)  # SIGTERM to exit, per service
 
 
 def run_stack(
@@ -231,7 +232,7 @@ def run_stack(
     if bad_exit and ok:
         ok = False
         reason = f"non-zero exit codes: {bad_exit}"
-    return RunResult(ok, reason, wall, codes, events, out, cpu, started)
+    return RunResult(ok, reason, wall, codes, events, out, cpu, started, stack.stop_times())
 
 
 def _event_dict(ev: Any) -> dict[str, Any]:

@@ -65,6 +65,7 @@ class Proc:
     log: IO[bytes]
     returncode: int | None = None
     expected_exit: bool = False
+    stop_s: float | None = None  # s from its SIGTERM to its exit (None: it had exited)
 
 
 @dataclass
@@ -136,20 +137,31 @@ class Stack:
                 p.expected_exit = True
                 with contextlib.suppress(ProcessLookupError):
                     p.popen.send_signal(signal.SIGTERM)
-            end = time.monotonic() + grace
-            for p in running:
-                try:
-                    p.popen.wait(max(0.0, end - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    with contextlib.suppress(ProcessLookupError):
-                        os.killpg(p.popen.pid, signal.SIGKILL)
-                    p.popen.wait(2.0)
+            t_term = time.monotonic()
+            waiting = list(running)
+            while waiting and time.monotonic() - t_term < grace:
+                time.sleep(0.01)
+                for p in [p for p in waiting if p.popen.poll() is not None]:
+                    p.stop_s = time.monotonic() - t_term
+                    waiting.remove(p)
+            for p in waiting:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.popen.pid, signal.SIGKILL)
+                p.popen.wait(2.0)
+                with contextlib.suppress(OSError, ValueError):
+                    p.log.write(f"launcher: still running {grace:.1f} s after its SIGTERM; "
+                                "SIGKILLed\n".encode())  # fmt: skip
+                p.stop_s = time.monotonic() - t_term
         codes = {}
         for name, p in self.procs.items():
             p.returncode = p.popen.returncode
             codes[name] = p.returncode
             p.log.close()
         return codes
+
+    def stop_times(self) -> dict[str, float]:
+        """s each service took from its SIGTERM to its exit, for those ``stop`` signalled."""
+        return {n: p.stop_s for n, p in self.procs.items() if p.stop_s is not None}
 
     def log_tail(self, name: str, lines: int = 15) -> str:
         p = self.procs[name]

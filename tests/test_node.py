@@ -557,6 +557,31 @@ def test_subprocess_node_with_a_wedged_loop_still_exits(make_cfg, router_endpoin
         assert wait_until(lambda: "echo" not in watch.update(), timeout=2.0)
 
 
+def test_a_teardown_that_holds_the_gil_still_ends_the_process(make_cfg, router_endpoint) -> None:
+    """Where neither the join bound nor the close bound can run (the GIL held by a blocked
+    native call), the exit watchdog ends the process, with every thread's traceback."""
+    from common.process import EXIT_WATCHDOG_S
+
+    with _watched_echo(make_cfg, router_endpoint) as (proc, _watch):
+        client = Plain("client", make_cfg(ServiceConfig))
+        try:
+            assert wait_until(
+                lambda: control(client.session, client.keys, "echo", "hold_gil_at_stop",
+                                timeout=0.5)["ok"],
+                timeout=10.0,
+            )  # fmt: skip
+        finally:
+            client.close()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=EXIT_WATCHDOG_S + 5.0)
+        elapsed = time.monotonic() - t0
+        err = proc.stderr.read().decode()
+        assert code == 1, err
+        assert "Timeout" in err and "in on_stop" in err, err
+        assert EXIT_WATCHDOG_S - 0.2 < elapsed < EXIT_WATCHDOG_S + 2.0, elapsed
+
+
 @pytest.mark.parametrize("blocks", [True, False])
 def test_a_blocked_session_close_does_not_hold_the_process(blocks: bool) -> None:
     """zenoh's close can block (eclipse-zenoh/zenoh#1267): the process leaves after the
