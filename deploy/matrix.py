@@ -254,13 +254,17 @@ def run_matrix(
     progress: Callable[[dict[str, Any], int, int], None] | None = None,
     placement: str = "sides",
     sets: Sequence[str] = (),
+    first_pilot: int = 0,
 ) -> list[dict[str, Any]]:
-    """Every pilot (seeds 0..pilots-1) x every scenario; rows sorted by seed, then scenario.
-    ``sets``: SERVICE.KEY=VALUE settings for every run (after the pilot's own)."""
+    """Every pilot (seeds first_pilot..first_pilot+pilots-1) x every scenario; rows sorted
+    by seed, then scenario. ``sets``: SERVICE.KEY=VALUE settings for every run (after the
+    pilot's own)."""
     if mode not in RUNNERS:
         raise ValueError(f"mode {mode!r}; allowed: {', '.join(MODES)}")
     if pilots < 1 or not scenarios:
         raise ValueError("need at least one pilot and one scenario")
+    if first_pilot < 0:
+        raise ValueError(f"--first-pilot {first_pilot}: a pilot seed is an integer >= 0")
     from services.pilot.scenario import load_scenario
 
     for name in scenarios:
@@ -269,7 +273,7 @@ def run_matrix(
     order = {name: i for i, name in enumerate(scenarios)}
     tasks = [
         Task(seed, name, mode, max_s, stand_after_s, str(out or ""), placement, tuple(sets))
-        for seed in range(pilots)
+        for seed in range(first_pilot, first_pilot + pilots)
         for name in scenarios
     ]
     if mode == "realtime":
@@ -380,8 +384,10 @@ def write(rows: Sequence[dict[str, Any]], out: Path, meta: dict[str, Any]) -> tu
 
     data = _json_clean({"meta": meta, "rows": [dict(r) for r in rows]})
     js.write_text(json.dumps(data, indent=1, allow_nan=False, default=str) + "\n")
+    first = meta.get("first_pilot", 0)
+    seeds = f" (seeds {first}-{first + meta['pilots'] - 1})" if first else ""
     title = (
-        f"# Pilot matrix ({meta['mode']}): {meta['pilots']} pilots x "
+        f"# Pilot matrix ({meta['mode']}): {meta['pilots']} pilots{seeds} x "
         f"{', '.join(meta['scenarios'])}\n\n"
     )
     md.write_text(title + markdown(rows))
@@ -393,6 +399,11 @@ def write(rows: Sequence[dict[str, Any]], out: Path, meta: dict[str, Any]) -> tu
 # ----------------------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pilots", type=int, default=24, help="pilots drawn with seeds 0..N-1")
+    p.add_argument(
+        "--first-pilot", type=int, default=0, metavar="SEED",
+        help="start the seeds here (SEED..SEED+N-1): the defaults were tuned on 0..23, "
+        "so 24 and on are pilots they have never seen",
+    )  # fmt: skip
     p.add_argument(
         "--scenarios", default=DEFAULT_SCENARIOS, help="comma-separated scenario names or files"
     )
@@ -451,6 +462,7 @@ def main(args: argparse.Namespace) -> int:
             progress,
             args.placement,
             args.sets,
+            args.first_pilot,
         )
     except NotImplementedError as exc:
         print(exc, file=sys.stderr)
@@ -461,6 +473,7 @@ def main(args: argparse.Namespace) -> int:
     meta = {
         "mode": args.mode,
         "pilots": args.pilots,
+        "first_pilot": args.first_pilot,
         "scenarios": scenarios,
         "jobs": args.jobs,
         "placement": args.placement if args.mode == "realtime" else "one process",

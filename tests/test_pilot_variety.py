@@ -168,6 +168,14 @@ def test_run_scenario_refuses_unknown_services() -> None:
 def test_matrix_refuses_an_unknown_scenario_before_any_run() -> None:
     with pytest.raises(ConfigError):
         run_matrix(1, ["no-such-scenario"])
+    with pytest.raises(ValueError, match="first-pilot -1"):
+        run_matrix(1, ["stand"], first_pilot=-1)
+
+
+def test_matrix_runs_the_seeds_from_the_first_pilot_on(tmp_path: Path) -> None:
+    rows = run_matrix(2, ["stand"], max_s=0.05, jobs=1, first_pilot=30)
+    assert [r["seed"] for r in rows] == [30, 31]
+    assert rows[0]["pilot"] == draw_pilot(30).summary()
 
 
 def test_markdown_rows_and_strict_json(tmp_path: Path) -> None:

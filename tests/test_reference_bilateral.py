@@ -106,6 +106,9 @@ def test_core_haptic_command_is_finite_and_limited_for_any_finite_input(hv, rv, 
 def test_core_haptic_is_zero_for_a_synchronised_robot_and_flags_stale(velocity, compare_to):
     cfg = ReferenceConfig()
     cfg.scaling.velocity, cfg.bilateral.compare_to = velocity, compare_to
+    # the law against the scaled pilot's lateral velocity: in a walking DSP the default
+    # frontal reference is the robot's own orbit path (dsp_hold.walking_frontal)
+    cfg.dsp_hold.walking_frontal = "pilot"
     core = walking_core(cfg)
     human = HumanState(tick=0, com_vel=np.array([0.0, 0.1]))
     # synchronised: the reference's velocity, or the normalised-velocity match (DESIGN law)

@@ -394,3 +394,45 @@ def test_a_held_dsp_keeps_its_cop_in_the_support_polygon_of_the_robot_feet():
     # side from the rest point stops there, k = 0, and creeps on: docs/reference.md)
     assert np.hypot(*ref.com_vel[:2]) < 0.01
     assert inside(poly.shrunk, tuple(ref.com_pos[:2]), eps=1e-6)
+
+
+@pytest.mark.parametrize("walking_frontal", ["orbit", "pilot"])
+def test_a_walking_dsp_brings_the_robot_dcm_toward_its_own_orbit(walking_frontal):
+    """dsp_hold.walking_frontal = "orbit": over a walking DSP the frontal reference is the
+    robot's lateral DCM, from its state at touchdown, moved toward the SSP-start DCM of its
+    own P2 orbit between its feet; "pilot": the scaled pilot's lateral CoM throughout."""
+    from tests.test_reference_golden import robot_at
+
+    pilot = ScriptedPilot(x_h=lip.p1_xh_for_speed(0.2, lip.lip_omega(G, 1.05), 0.2, 0.12))
+    cfg = ReferenceConfig()
+    cfg.dsp_hold.walking_frontal = walking_frontal
+    core = walking_core(cfg)
+    w = cfg.omega_robot
+    out = core.step(pilot.state(0), None, 0, 0.0)
+    dsp: list[tuple[float, float, float, float]] = []  # reference DCM, rest, y, scaled pilot y
+    ys = []
+    for k in range(1, 4000):
+        robot = robot_at(out.reference)
+        # the robot lags the reference laterally: a state the pilot's path would not give
+        robot = robot.replace(com_vel=robot.com_vel + np.array([0.0, 0.05, 0.0]))
+        out = core.step(pilot.state(k), robot, k, k * 0.001)
+        ref = out.reference
+        ys.append(ref.com_pos[1])
+        if k > 2000 and ref.phase == Phase.DSP and not core.hwr.holding:
+            xi = ref.com_pos[1] + ref.com_vel[1] / w
+            y_p = core.scaling.pos(pilot.state(k).com_pos[1])
+            dsp.append((xi, core.lateral._y_hold_target[0], ref.com_pos[1], y_p))
+    assert len(dsp) > 100
+    assert np.max(np.abs(np.diff(ys))) < 2e-3  # into and out of each DSP without a jump
+    oy = core._origin()[1]
+    off_pilot = max(abs(y_ref - (oy + y_p)) for _, _, y_ref, y_p in dsp)
+    if walking_frontal == "pilot":
+        assert off_pilot < 1e-12
+        return
+    # each DSP: the reference DCM ends nearer the rest point than it started
+    starts = [0] + [i for i in range(1, len(dsp)) if abs(dsp[i][1] - dsp[i - 1][1]) > 1e-9]
+    ends = [*starts[1:], len(dsp)]
+    for a, b in zip(starts, ends, strict=True):
+        if b - a > 20:
+            assert abs(dsp[b - 1][0] - dsp[b - 1][1]) < abs(dsp[a][0] - dsp[a][1]) + 1e-9
+    assert off_pilot > 1e-3  # not the pilot's path (4 mm off it here)

@@ -7,7 +7,9 @@ digests in tests/data/reference_golden.json were made by the code before the cor
 split into modes.py / gait.py / frontal.py (issue 16). Three (open-loop
 lingering_hold_disabled, closed-loop long-dsp and stop) were regenerated in the fourteenth
 session for the new default `foothold.next_dcm_cap = "robot_speed"`; with "fixed" all
-match the old ones.
+match the old ones. The eighteen with a robot state were regenerated in the fifteenth
+session for the new default `dsp_hold.walking_frontal = "orbit"`; with "pilot" all 25
+matched the fourteenth session's.
 
 Two kinds of runs:
 - open loop (fast): the scripted pilot of tests/test_reference_core.py, with no robot, a

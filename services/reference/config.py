@@ -219,6 +219,14 @@ class DspHoldConfig:
     # polygon) or "stop" (the robot's DCM at the hold's start, moved into the polygon: the
     # least the feet are asked; tried, worse: no weight shift before the next SSP)
     polygon_rest: Literal["orbit", "stop"] = "orbit"
+    # the frontal reference of a walking DSP (one not held): "orbit" (default since the
+    # fifteenth session): the robot's lateral DCM, from its measured state, brought toward
+    # its own P2 orbit's SSP-start DCM over its feet (p2_start_dcm, lip.dsp_hold_flow), as
+    # in a held DSP; "pilot": the scaled pilot's lateral CoM (the paper). The scaled pilot's
+    # is a position about the origin, not about the robot's feet, which its own P2 steps
+    # place elsewhere: tracked in every DSP, it starts the next SSP off the robot's orbit,
+    # and drawn pilots 24-47 fell in 8 of 48 runs ("orbit": 0; docs/reference.md)
+    walking_frontal: Literal["orbit", "pilot"] = "orbit"
     early: bool = False
     # a held DSP whose robot DCM is this far outside the polygon (raw) cannot be stopped by
     # any CoP of the feet: the robot steps on its own (the autonomous standstill's capture

@@ -56,6 +56,7 @@ class FrontalReference:
         self._y_hold_target: tuple[float, tuple[float, float]] = (0.0, (0.0, 0.0))
         self.x_hold: tuple[float, float] | None = None  # held sagittal CoM (robot world, x, xd)
         self.support: SupportPolygon | None = None  # the held DSP's polygon (robot world)
+        self._orbit_y: tuple[float, float] | None = None
         self.hold_cop: tuple[float, float] | None = None  # its CoP this tick (robot world)
 
     def blend_from(self, dy: float, dyd: float, seconds: float) -> None:
@@ -157,7 +158,20 @@ class FrontalReference:
         feet = inp.h_feet
         width = abs(feet[0][1] - feet[1][1])
         if hwr.holding and inp.robot_ok and self.prev_y is not None:
+            self._orbit_y = None  # the hold takes over (and blends back itself)
             return (*self._hold(origin), width)
+        if (
+            self.cfg.dsp_hold.walking_frontal == "orbit"
+            and hwr.phase == Phase.DSP
+            and inp.robot_ok
+            and self.prev_y is not None
+        ):
+            return (*self._orbit_dsp(origin), width)
+        if self._orbit_y is not None:  # that DSP is over: back to the pilot, blended
+            self._orbit_y = None
+            if self.prev_y is not None:
+                self.blend_from(self.prev_y[0] - inp.h_com[1], self.prev_y[1] - inp.h_vel[1],
+                                self.cfg.standstill.resume_blend_s)  # fmt: skip
         y_h, yd_h = inp.h_com[1], inp.h_vel[1]
         if self.cfg.bilateral.frontal_force_source == "force_plate":
             f_h = float(h.wrench[1])
@@ -234,6 +248,25 @@ class FrontalReference:
         y, yd, ydd = lip.dsp_hold_flow(*self.y_hold, rest, cop, self.omega_r, self.dt)
         self.y_hold = (y, yd)
         out = ((y - oy) / sc.length, yd / sc.velocity)
+        self.prev_y = out
+        return out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale
+
+    def _orbit_dsp(self, origin: Origin) -> tuple[float, float, float]:
+        """A walking DSP, frontal (``dsp_hold.walking_frontal = "orbit"``): the robot's
+        lateral DCM, from its state as measured at touchdown, brought toward the SSP-start
+        DCM of its own P2 orbit over its feet (`p2_start_dcm`, the CoP inside its feet), the
+        held DSP's law (lip.dsp_hold_flow, omega_R) over a DSP of normal length. With both
+        feet down the robot can take any lateral path between them; the scaled pilot's is
+        about the origin, not about the robot's feet, and it would hand the next SSP a state
+        off the robot's orbit. Returned in the pilot's frame, like the scaled pilot."""
+        sc, law, inp = self.scaling, self.law, self.inputs
+        if self._orbit_y is None:
+            self._orbit_y = (inp.r_com[1], inp.r_vel[1])
+            self._lateral_target()
+        rest, cop = self._y_hold_target
+        y, yd, ydd = lip.dsp_hold_flow(*self._orbit_y, rest, cop, self.omega_r, self.dt)
+        self._orbit_y = (y, yd)
+        out = ((y - origin[1]) / sc.length, yd / sc.velocity)
         self.prev_y = out
         return out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale
 
