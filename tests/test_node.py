@@ -531,26 +531,35 @@ def test_rt_scheduling_is_restored_and_zero_resets_an_inherited_policy() -> None
     assert os.sched_getscheduler(0) == before
 
 
+def _ask_echo(make_cfg, op: str) -> None:
+    """Send ``op`` to the subprocess echo node until it answers ok."""
+    client = Plain("client", make_cfg(ServiceConfig))
+    try:
+        # a new session learns the queryable's route shortly after it opens
+        assert wait_until(
+            lambda: control(client.session, client.keys, "echo", op, timeout=0.5)["ok"],
+            timeout=10.0,
+        )
+    finally:
+        client.close()
+
+
+def _sigterm(proc: subprocess.Popen, timeout: float) -> tuple[int, float, str]:
+    """SIGTERM ``proc``; its exit code, the seconds it took, its stderr."""
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    code = proc.wait(timeout=timeout)
+    return code, time.monotonic() - t0, proc.stderr.read().decode()
+
+
 def test_subprocess_node_with_a_wedged_loop_still_exits(make_cfg, router_endpoint) -> None:
     """A loop stuck where `stopping` cannot reach it must not hold the process forever."""
     from common.process import LOOP_JOIN_S
 
     with _watched_echo(make_cfg, router_endpoint) as (proc, watch):
-        client = Plain("client", make_cfg(ServiceConfig))
-        try:
-            # a new session learns the queryable's route shortly after it opens
-            assert wait_until(
-                lambda: control(client.session, client.keys, "echo", "wedge", timeout=0.5)["ok"],
-                timeout=10.0,
-            )
-        finally:
-            client.close()
+        _ask_echo(make_cfg, "wedge")
         time.sleep(0.1)  # the loop takes the request, then blocks
-        t0 = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        code = proc.wait(timeout=LOOP_JOIN_S + 3.0)
-        elapsed = time.monotonic() - t0
-        err = proc.stderr.read().decode()
+        code, elapsed, err = _sigterm(proc, LOOP_JOIN_S + 3.0)
         assert code == 1, err
         assert "did not stop" in err
         assert LOOP_JOIN_S - 0.1 < elapsed < LOOP_JOIN_S + 2.0, elapsed
@@ -563,20 +572,8 @@ def test_a_teardown_that_holds_the_gil_still_ends_the_process(make_cfg, router_e
     from common.process import EXIT_WATCHDOG_S
 
     with _watched_echo(make_cfg, router_endpoint) as (proc, _watch):
-        client = Plain("client", make_cfg(ServiceConfig))
-        try:
-            assert wait_until(
-                lambda: control(client.session, client.keys, "echo", "hold_gil_at_stop",
-                                timeout=0.5)["ok"],
-                timeout=10.0,
-            )  # fmt: skip
-        finally:
-            client.close()
-        t0 = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        code = proc.wait(timeout=EXIT_WATCHDOG_S + 5.0)
-        elapsed = time.monotonic() - t0
-        err = proc.stderr.read().decode()
+        _ask_echo(make_cfg, "hold_gil_at_stop")
+        code, elapsed, err = _sigterm(proc, EXIT_WATCHDOG_S + 5.0)
         assert code == 1, err
         assert "Timeout" in err and "in on_stop" in err, err
         assert EXIT_WATCHDOG_S - 0.2 < elapsed < EXIT_WATCHDOG_S + 2.0, elapsed
