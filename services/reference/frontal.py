@@ -236,20 +236,10 @@ class FrontalReference:
         faster than any step within the width limits can catch. Starts from the robot's
         measured lateral state; returned in the pilot's frame, like the scaled pilot.
         """
-        sc, law, inp = self.scaling, self.law, self.inputs
-        oy = origin[1]
         if self.cfg.dsp_hold.cop_bound == "polygon":
             return self._polygon_hold(origin)
-        if self.y_hold is None:  # from the robot as measured: the reference is then one
-            # it can follow (its own capture), not one that has left its feet already
-            self.y_hold = (inp.r_com[1], inp.r_vel[1])
-            self._lateral_target()
-        rest, cop = self._y_hold_target
-        y, yd, ydd = lip.dsp_hold_flow(*self.y_hold, rest, cop, self.omega_r, self.dt)
-        self.y_hold = (y, yd)
-        out = ((y - oy) / sc.length, yd / sc.velocity)
-        self.prev_y = out
-        return out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale
+        self.y_hold, out = self._flow_to_rest(self.y_hold, origin)
+        return out
 
     def _orbit_dsp(self, origin: Origin) -> tuple[float, float, float]:
         """A walking DSP, frontal (``dsp_hold.walking_frontal = "orbit"``): the robot's
@@ -259,16 +249,25 @@ class FrontalReference:
         feet down the robot can take any lateral path between them; the scaled pilot's is
         about the origin, not about the robot's feet, and it would hand the next SSP a state
         off the robot's orbit. Returned in the pilot's frame, like the scaled pilot."""
+        self._orbit_y, out = self._flow_to_rest(self._orbit_y, origin)
+        return out
+
+    def _flow_to_rest(
+        self, state: tuple[float, float] | None, origin: Origin
+    ) -> tuple[tuple[float, float], tuple[float, float, float]]:
+        """One tick of lip.dsp_hold_flow (omega_R) from the lateral ``state`` toward the
+        rest point of `_lateral_target`. ``None``: from the robot as measured, the rest point
+        set anew; the reference is then one it can follow (its own capture), not one that
+        has left its feet already. Returns the new state and the pilot-frame (y, yd, F)."""
         sc, law, inp = self.scaling, self.law, self.inputs
-        if self._orbit_y is None:
-            self._orbit_y = (inp.r_com[1], inp.r_vel[1])
+        if state is None:
+            state = (inp.r_com[1], inp.r_vel[1])
             self._lateral_target()
         rest, cop = self._y_hold_target
-        y, yd, ydd = lip.dsp_hold_flow(*self._orbit_y, rest, cop, self.omega_r, self.dt)
-        self._orbit_y = (y, yd)
+        y, yd, ydd = lip.dsp_hold_flow(*state, rest, cop, self.omega_r, self.dt)
         out = ((y - origin[1]) / sc.length, yd / sc.velocity)
         self.prev_y = out
-        return out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale
+        return (y, yd), (out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale)
 
     def support_now(self, margin: float) -> SupportPolygon:
         """The support polygon of the robot's two measured line feet, shrunk by ``margin``."""
