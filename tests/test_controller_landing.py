@@ -92,3 +92,67 @@ def test_a_foot_resting_where_it_landed_is_loaded_at_any_force():
     # (a light touch is not a bounce: the reference's closed-loop test fell without this)
     _, ub, _ = _first_landing("contact", lift=0.0)
     assert ub[-1] > 0.25 * 15.8 * 9.81
+
+
+TOE_UP = 0.15  # rad the foot is shown pitched toe-up from its touchdown on (a heel strike)
+ANKLE_QPOS = (11, 16)  # left_ankle, right_ankle in RobotState.qpos
+
+
+def _heel_strike(ground: str):
+    """Step in place until a swing foot's force first passes the touchdown threshold; from
+    that tick on show the controller that foot pitched toe-up by TOE_UP about its ankle (its
+    heel down, its centre ~5 mm and its toe ~15 mm up), its contact hidden after the first
+    tick: as a heel strike that bounced. Per hidden tick: the QP's bound on that foot, and the
+    shown foot's lowest and highest sole point and its centre (controller kinematics)."""
+    cfg = load(ControllerConfig, overrides=[f'blend.landing_ground="{ground}"'], env={})
+    ctl = ControllerCore(cfg)
+    sim = SimCore(load(SimConfig, env={}))
+    ref = ScriptedReference(ScriptedConfig(t_stand=0.3), sim.state())
+    prev = None
+    struck: int | None = None
+    ub, heights = [], []
+    for k in range(3000):
+        st = sim.state()
+        step = ctl.sm.step
+        fz = st.contact_force[:, 2]
+        if (
+            struck is None
+            and step is not None
+            and step.s >= cfg.contact.early_touchdown_s
+            and fz[2 * step.swing] + fz[2 * step.swing + 1] > cfg.contact.touchdown_force
+        ):
+            struck = step.swing
+        shown = st
+        if struck is not None:
+            qpos = st.qpos.copy()
+            qpos[ANKLE_QPOS[struck]] -= TOE_UP
+            force = st.contact_force.copy()
+            if ub or heights:  # the strike's own tick shows its force; then it has bounced
+                force[2 * struck : 2 * struck + 2] = 0.0
+            shown = RobotState(
+                tick=st.tick, qpos=qpos, qvel=st.qvel, contact_force=force,
+                com_pos=st.com_pos, com_vel=st.com_vel, foot_pos=st.foot_pos,
+            )  # fmt: skip
+        cmd, _, _ = ctl.step(shown, prev, k)
+        if struck is not None:
+            pts = ctl.kin.point_pos[2 * struck : 2 * struck + 2, 2]
+            heights.append((pts.min(), pts.max(), ctl.kin.foot_pos[struck, 2]))
+            ub.append(float(ctl.info.fz_ub[2 * struck]))
+            if len(ub) == BOUNCE_TICKS:
+                return np.asarray(ub), np.asarray(heights)
+        prev = ref.step(k, st)
+        sim.step(cmd)
+        assert not sim.fallen
+    raise AssertionError("no touchdown in 3 s of stepping")
+
+
+def test_a_heel_strike_waits_for_the_toe_with_the_ground_at_the_lowest_point():
+    ub, h = _heel_strike("lowest_point")
+    low, high, centre = h[0]
+    assert high - low > 0.01 and low < centre < high  # the fiction is a toe-up foot
+    # counted as touching by its centre (no higher than at the strike, on most ticks), the
+    # foot is loaded though its toe is 15 mm up (27 N of its ramp in 25 ms, measured)
+    ub_centre, _ = _heel_strike("centre")
+    assert ub_centre.max() > 0.1 * 15.8 * 9.81
+    # with the ground at the heel, the toe is not down: the foot waits at its first tick's load
+    assert ub.max() < 0.02 * 15.8 * 9.81

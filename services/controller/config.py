@@ -171,6 +171,12 @@ class BlendConfig:
     # whatever its force (a foot resting on the ground at 0-3 N loads on time; a bounced
     # one waits): 0 = at or below its touchdown height (docs/controller.md, "Landing")
     landing_lift: float = 0.0  # m
+    # Where the landed foot's ground is. "centre": its centre's height at touchdown, held
+    # there, and touching while the centre is no higher. "lowest_point": the lower of its toe
+    # and heel at touchdown; held with the centre there, and touching while both points are
+    # no higher (a heel strike leaves the centre ~1 cm up: held there, the foot hovers while
+    # it is loaded; docs/controller.md, "Landing: the ground under a heel strike").
+    landing_ground: Literal["centre", "lowest_point"] = "centre"
 
     def __post_init__(self) -> None:
         check_table(

@@ -14,6 +14,7 @@ No I/O, no clock: time is tick * dt. The QP's solve time is measured for the sta
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -133,6 +134,7 @@ class ControllerCore:
         # a landed leg under blend.landing = "contact": its loaded time since touchdown and
         # where its foot touched down (world), held until it is loaded
         self._landing = cfg.blend.landing == "contact"
+        self._ground_at_lowest = cfg.blend.landing_ground == "lowest_point"
         self._loaded_s = [math.inf, math.inf]
         self._land_pos = [np.zeros(3), np.zeros(3)]
         self._land_z = [0.0, 0.0]  # foot height at touchdown, before the press
@@ -390,6 +392,8 @@ class ControllerCore:
                 self._sunk[leg] = 0.0
                 pos = self._land_pos[leg]
                 pos[:] = self.kin.foot_pos[leg]
+                if self._ground_at_lowest:
+                    pos[2] = self._foot_z(leg, min)
                 self._land_z[leg] = float(pos[2])
                 pos[2] -= self.cfg.blend.landing_press
             elif kind == "step_start":
@@ -398,14 +402,20 @@ class ControllerCore:
         for leg in (LEFT, RIGHT):
             if sm.leg_mode[leg] == SWING or self._loaded_s[leg] >= bl.duration:
                 continue
+            z = self._foot_z(leg, max) if self._ground_at_lowest else self.kin.foot_pos[leg, 2]
             touching = foot_force[leg] > bl.landing_force or (
-                float(self.kin.foot_pos[leg, 2]) - self._land_z[leg] <= bl.landing_lift
+                float(z) - self._land_z[leg] <= bl.landing_lift
             )
             self._touching[leg] = touching
             if touching or t - sm.leg_changed[leg] >= bl.landing_timeout:  # then loads anyway
                 self._loaded_s[leg] += self.dt
             if not touching:
                 self._sunk[leg] += sink
+
+    def _foot_z(self, leg: int, which: Callable[[float, float], float]) -> float:
+        """``which`` (min or max) of the heights of the leg's toe and heel points."""
+        pts = self.kin.point_pos
+        return float(which(pts[2 * leg, 2], pts[2 * leg + 1, 2]))
 
     # ------------------------------------------------------------------------------
     def _swing_joint_targets(
