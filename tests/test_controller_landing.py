@@ -41,14 +41,19 @@ def _without_contact(st: RobotState, leg: int, lift: float) -> RobotState:
     )
 
 
+def _stepping_in_place(setting: str):
+    """A controller with one setting, the sim, and the scripted reference stepping in place."""
+    cfg = load(ControllerConfig, overrides=[setting], env={})
+    sim = SimCore(load(SimConfig, env={}))
+    ref = ScriptedReference(ScriptedConfig(t_stand=0.3), sim.state())
+    return cfg, ControllerCore(cfg), sim, ref
+
+
 def _first_landing(landing: str, lift: float = BOUNCE_HEIGHT):
     """Step in place until the first touchdown, then hide that foot's contact from the
     controller for BOUNCE_TICKS and show it the robot ``lift`` higher; per hidden tick: the
     QP's normal-force bound on the landed foot and the landed foot's world position."""
-    cfg = load(ControllerConfig, overrides=[f'blend.landing="{landing}"'], env={})
-    ctl = ControllerCore(cfg)
-    sim = SimCore(load(SimConfig, env={}))
-    ref = ScriptedReference(ScriptedConfig(t_stand=0.3), sim.state())
+    _, ctl, sim, ref = _stepping_in_place(f'blend.landing="{landing}"')
     prev = None
     landed: int | None = None
     ub, feet = [], []
@@ -104,10 +109,7 @@ def _heel_strike(ground: str):
     heel down, its centre ~5 mm and its toe ~15 mm up), its contact hidden after the first
     tick: as a heel strike that bounced. Per hidden tick: the QP's bound on that foot, and the
     shown foot's lowest and highest sole point and its centre (controller kinematics)."""
-    cfg = load(ControllerConfig, overrides=[f'blend.landing_ground="{ground}"'], env={})
-    ctl = ControllerCore(cfg)
-    sim = SimCore(load(SimConfig, env={}))
-    ref = ScriptedReference(ScriptedConfig(t_stand=0.3), sim.state())
+    cfg, ctl, sim, ref = _stepping_in_place(f'blend.landing_ground="{ground}"')
     prev = None
     struck: int | None = None
     ub, heights = [], []
