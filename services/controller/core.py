@@ -137,7 +137,7 @@ class ControllerCore:
         self._ground_at_lowest = cfg.blend.landing_ground == "lowest_point"
         self._loaded_s = [math.inf, math.inf]
         self._land_pos = [np.zeros(3), np.zeros(3)]
-        self._land_z = [0.0, 0.0]  # foot height at touchdown, before the press
+        self._land_z = [0.0, 0.0]  # its ground (blend.landing_ground), before the press
         self._sunk = [0.0, 0.0]  # how far its target has sunk below that while off the ground
         self._touching = [True, True]
         self._leg_js = [slice(0, 5), slice(5, 10)]
