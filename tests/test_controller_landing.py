@@ -103,13 +103,13 @@ TOE_UP = 0.15  # rad the foot is shown pitched toe-up from its touchdown on (a h
 ANKLE_QPOS = (11, 16)  # left_ankle, right_ankle in RobotState.qpos
 
 
-def _heel_strike(ground: str):
+def _heel_strike(setting: str):
     """Step in place until a swing foot's force first passes the touchdown threshold; from
     that tick on show the controller that foot pitched toe-up by TOE_UP about its ankle (its
     heel down, its centre ~5 mm and its toe ~15 mm up), its contact hidden after the first
     tick: as a heel strike that bounced. Per hidden tick: the QP's bound on that foot, and the
     shown foot's lowest and highest sole point and its centre (controller kinematics)."""
-    cfg, ctl, sim, ref = _stepping_in_place(f'blend.landing_ground="{ground}"')
+    cfg, ctl, sim, ref = _stepping_in_place(setting)
     prev = None
     struck: int | None = None
     ub, heights = [], []
@@ -148,13 +148,50 @@ def _heel_strike(ground: str):
     raise AssertionError("no touchdown in 3 s of stepping")
 
 
-def test_a_heel_strike_waits_for_the_toe_with_the_ground_at_the_lowest_point():
-    ub, h = _heel_strike("lowest_point")
+LOWEST = 'blend.landing_ground="lowest_point"'
+CENTRE = 'blend.landing_ground="centre"'
+# stepping in place the CoM sways at a few cm/s: over this, every landing is a fast one
+FAST_ALWAYS = "blend.fast_speed=0.001"
+
+
+@pytest.mark.parametrize("setting", [LOWEST, FAST_ALWAYS])
+def test_a_heel_strike_waits_for_the_toe_with_the_ground_at_the_lowest_point(setting):
+    ub, h = _heel_strike(setting)
     low, high, centre = h[0]
     assert high - low > 0.01 and low < centre < high  # the fiction is a toe-up foot
     # counted as touching by its centre (no higher than at the strike, on most ticks), the
     # foot is loaded though its toe is 15 mm up (27 N of its ramp in 25 ms, measured)
-    ub_centre, _ = _heel_strike("centre")
+    ub_centre, _ = _heel_strike(CENTRE)
     assert ub_centre.max() > 0.1 * 15.8 * 9.81
     # with the ground at the heel, the toe is not down: the foot waits at its first tick's load
     assert ub.max() < 0.02 * 15.8 * 9.81
+
+
+def _full_load_after_touchdown(setting: str) -> float:
+    """Seconds from the first touchdown until the landed foot's QP bound is fz_max."""
+    cfg, ctl, sim, ref = _stepping_in_place(setting)
+    prev = None
+    landed: int | None = None
+    t_td = 0.0
+    for k in range(3000):
+        st = sim.state()
+        cmd, _, events = ctl.step(st, prev, k)
+        if landed is not None and ctl.info.fz_ub[2 * landed] >= cfg.qp.fz_max:
+            return k * ctl.dt - t_td
+        for kind, payload in events:
+            if kind == "touchdown" and landed is None:
+                landed, t_td = int(payload["side"]), k * ctl.dt
+        prev = ref.step(k, st)
+        sim.step(cmd)
+        assert not sim.fallen
+    raise AssertionError("no loaded touchdown in 3 s of stepping")
+
+
+def test_a_landing_at_speed_loads_over_the_fast_window():
+    # stepping in place is slower than blend.fast_speed: the landing blends over `duration`
+    slow = _full_load_after_touchdown(CENTRE)
+    fast = _full_load_after_touchdown(FAST_ALWAYS)
+    cfg = load(ControllerConfig, env={})
+    assert cfg.blend.fast_duration < cfg.blend.duration
+    assert slow == pytest.approx(cfg.blend.duration, abs=0.006)
+    assert fast == pytest.approx(cfg.blend.fast_duration, abs=0.006)

@@ -33,6 +33,15 @@ def test_fast_walks_25_s_at_the_pilots_top_speed():
     assert _speed(res, 15.0, 25.0) > 0.37  # the scenario's pilot asks for at most 0.4 m/s
 
 
+def test_sprint_walks_20_s_at_0_5_m_s():
+    # the default pilot (seed 0). Its seeds 1 and 3 and four of six drawn pilots fall at this
+    # speed, 8.6-15.2 s (docs/results.md, "0.5 m/s"): a guard of what walks, not a claim
+    # for every pilot. blend.fast_speed gives these landings a 30 ms ramp on the heel's ground
+    res = run_scenario("sprint")
+    assert not res.fell, f"fell at {res.fall_t:.2f} s: {res.fall_reason}"
+    assert _speed(res, 7.0, 26.0) > 0.47
+
+
 def test_long_walk_a_minute_and_over_20_m():
     res = run_scenario("long-walk")
     assert not res.fell, f"fell at {res.fall_t:.2f} s: {res.fall_reason}"

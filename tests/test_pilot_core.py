@@ -28,6 +28,7 @@ NAMES = (
     "pause",
     # beyond the paper (docs/results.md)
     "fast",
+    "sprint",
     "long-walk",
     "reversals",
     "push-walk",

@@ -177,12 +177,18 @@ class BlendConfig:
     # no higher (a heel strike leaves the centre ~1 cm up: held there, the foot hovers while
     # it is loaded; docs/controller.md, "Landing: the ground under a heel strike").
     landing_ground: Literal["centre", "lowest_point"] = "centre"
+    # m/s: a contact change made while the robot walks at least this fast (its CoM's
+    # horizontal speed, averaged over 1 s) takes its ground at the lowest point and blends
+    # over `fast_duration` instead: at 0.5 m/s the toe trails 12 mm at a heel strike and a
+    # double support lasts ~0.15 s (docs/controller.md, "Landing at speed"); None: never
+    fast_speed: float | None = 0.45
+    fast_duration: float = 0.03  # s
 
     def __post_init__(self) -> None:
         check_table(
             self, "blend.", width=POSITIVE, duration=POSITIVE, landing_force=(0, None),
             landing_press=(0, None), landing_sink_speed=(0, None), landing_timeout=(0, None),
-            landing_lift=(0, None),
+            landing_lift=(0, None), fast_speed=POSITIVE, fast_duration=POSITIVE,
         )  # fmt: skip
 
 

@@ -52,6 +52,9 @@ from services.controller.torso_pd import TorsoPD
 
 _NO_ROBOT_REFERENCE = ReferenceFlags.STANDBY | ReferenceFlags.ROBOT_STALE
 FD_DT = 1e-3  # s, finite-difference step for the desired joint velocity through IK
+# s, the average of the walking speed behind blend.fast_speed: over two to three steps, so
+# a within-step LIP swing of the CoM speed does not switch the landing from step to step
+WALK_SPEED_TAU_S = 1.0
 
 
 class ControllerCore:
@@ -135,6 +138,11 @@ class ControllerCore:
         # where its foot touched down (world), held until it is loaded
         self._landing = cfg.blend.landing == "contact"
         self._ground_at_lowest = cfg.blend.landing_ground == "lowest_point"
+        # per leg, chosen at its last contact change (blend.fast_speed): its blend window and
+        # whether its landing's ground is the lowest sole point
+        self._blend_s = [cfg.blend.duration, cfg.blend.duration]
+        self._lowest = [self._ground_at_lowest, self._ground_at_lowest]
+        self._walk_speed = 0.0  # m/s, the CoM's horizontal speed averaged over WALK_SPEED_TAU_S
         self._loaded_s = [math.inf, math.inf]
         self._land_pos = [np.zeros(3), np.zeros(3)]
         self._land_z = [0.0, 0.0]  # its ground (blend.landing_ground), before the press
@@ -158,6 +166,9 @@ class ControllerCore:
     def reset(self) -> None:
         self.sm.reset()
         self._loaded_s = [math.inf, math.inf]
+        self._blend_s = [self.cfg.blend.duration, self.cfg.blend.duration]
+        self._lowest = [self._ground_at_lowest, self._ground_at_lowest]
+        self._walk_speed = 0.0
         self.f_last = np.tile([0.0, 0.0, self.mass * self.cfg.g / 4.0], 4)
         self.fail_count = 0
         self.faulted = False
@@ -218,6 +229,7 @@ class ControllerCore:
         sm = self.sm
         sm.update(t, ref, foot_force, kin.foot_pos)
         events.extend(sm.events)
+        self._schedule_blend(robot.com_vel)
         if self._landing:
             self._update_landing(t, foot_force)
 
@@ -254,12 +266,12 @@ class ControllerCore:
         loaded_s = self._loaded_s
         for leg in (LEFT, RIGHT):
             if sm.leg_mode[leg] == SWING:
-                sig = sigmoid_blend(t - sm.leg_changed[leg], bl.duration, bl.width)
+                sig = sigmoid_blend(t - sm.leg_changed[leg], self._blend_s[leg], bl.width)
                 load = 1.0 - sig  # unloading after liftoff
                 swing_w[leg] = sig
             else:
                 since = loaded_s[leg] if self._landing else t - sm.leg_changed[leg]
-                sig = sigmoid_blend(since, bl.duration, bl.width)
+                sig = sigmoid_blend(since, self._blend_s[leg], bl.width)
                 load = sig  # loading after touchdown
                 swing_w[leg] = 1.0 - sig
             ub = fz_max if load >= 1.0 else load * 0.5 * mg
@@ -382,6 +394,19 @@ class ControllerCore:
         )  # fmt: skip
         return cmd, status, events
 
+    def _schedule_blend(self, com_vel: np.ndarray) -> None:
+        """blend.fast_speed: each contact change's blend window and landing ground."""
+        bl = self.cfg.blend
+        vx, vy = float(com_vel[0]), float(com_vel[1])
+        self._walk_speed += self.dt / WALK_SPEED_TAU_S * (math.hypot(vx, vy) - self._walk_speed)
+        for kind, payload in self.sm.events:
+            if kind not in ("touchdown", "step_start"):
+                continue
+            leg = payload["side"] if kind == "touchdown" else payload["swing"]
+            fast = bl.fast_speed is not None and self._walk_speed >= bl.fast_speed
+            self._blend_s[leg] = bl.fast_duration if fast else bl.duration
+            self._lowest[leg] = fast or self._ground_at_lowest
+
     def _update_landing(self, t: float, foot_force: tuple[float, float]) -> None:
         """blend.landing = "contact": a landed leg's load grows with its loaded time."""
         sm, bl = self.sm, self.cfg.blend
@@ -392,7 +417,7 @@ class ControllerCore:
                 self._sunk[leg] = 0.0
                 pos = self._land_pos[leg]
                 pos[:] = self.kin.foot_pos[leg]
-                if self._ground_at_lowest:
+                if self._lowest[leg]:
                     pos[2] = self._foot_z(leg, min)
                 self._land_z[leg] = float(pos[2])
                 pos[2] -= self.cfg.blend.landing_press
@@ -400,9 +425,9 @@ class ControllerCore:
                 self._loaded_s[payload["swing"]] = math.inf
         sink = bl.landing_sink_speed * self.dt
         for leg in (LEFT, RIGHT):
-            if sm.leg_mode[leg] == SWING or self._loaded_s[leg] >= bl.duration:
+            if sm.leg_mode[leg] == SWING or self._loaded_s[leg] >= self._blend_s[leg]:
                 continue
-            z = self._foot_z(leg, max) if self._ground_at_lowest else self.kin.foot_pos[leg, 2]
+            z = self._foot_z(leg, max) if self._lowest[leg] else self.kin.foot_pos[leg, 2]
             touching = foot_force[leg] > bl.landing_force or (
                 float(z) - self._land_z[leg] <= bl.landing_lift
             )
