@@ -138,11 +138,6 @@ class ControllerCore:
         # where its foot touched down (world), held until it is loaded
         self._landing = cfg.blend.landing == "contact"
         self._ground_at_lowest = cfg.blend.landing_ground == "lowest_point"
-        # per leg, chosen at its last contact change (blend.fast_speed): its blend window and
-        # whether its landing's ground is the lowest sole point
-        self._blend_s = [cfg.blend.duration, cfg.blend.duration]
-        self._lowest = [self._ground_at_lowest, self._ground_at_lowest]
-        self._walk_speed = 0.0  # m/s, the CoM's horizontal speed averaged over WALK_SPEED_TAU_S
         self._loaded_s = [math.inf, math.inf]
         self._land_pos = [np.zeros(3), np.zeros(3)]
         self._land_z = [0.0, 0.0]  # its ground (blend.landing_ground), before the press
@@ -166,9 +161,11 @@ class ControllerCore:
     def reset(self) -> None:
         self.sm.reset()
         self._loaded_s = [math.inf, math.inf]
+        # per leg, chosen at its last contact change (blend.fast_speed): its blend window and
+        # whether its landing's ground is the lowest sole point
         self._blend_s = [self.cfg.blend.duration, self.cfg.blend.duration]
         self._lowest = [self._ground_at_lowest, self._ground_at_lowest]
-        self._walk_speed = 0.0
+        self._walk_speed = 0.0  # m/s, the CoM's horizontal speed averaged over WALK_SPEED_TAU_S
         self.f_last = np.tile([0.0, 0.0, self.mass * self.cfg.g / 4.0], 4)
         self.fail_count = 0
         self.faulted = False
