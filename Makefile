@@ -8,6 +8,7 @@ PYTEST_ARGS ?=
 PILOTS ?= 24
 SCENARIOS ?= velocity-tracking,backward,stop,long-dsp
 JOBS ?= 2
+TEST_JOBS ?= 2
 
 .PHONY: all setup run test test-fast bench lint fmt video matrix clean
 
@@ -26,9 +27,16 @@ setup: $(STAMP)
 run: $(STAMP)
 	$(VENV)/bin/telelocomotion run --scenario $(SCENARIO)
 
-## test: every test, including the slow end-to-end ones
+## test: every test, including the slow end-to-end ones. First those that share the machine
+## (TEST_JOBS at a time, pytest-xdist), then those marked `alone`, one at a time (realtime
+## runs, process stacks, wall-clock bounds: docs/architecture.md, "The test suite").
+## pytest's 5 (no test selected, e.g. PYTEST_ARGS picks one file) is not a failure.
 test: $(STAMP)
-	$(PY) -m pytest $(PYTEST_ARGS)
+	@rc=0; \
+	$(PY) -m pytest -n $(TEST_JOBS) --dist worksteal -m "not alone" $(PYTEST_ARGS) || \
+		{ r=$$?; [ $$r -eq 5 ] || rc=$$r; }; \
+	$(PY) -m pytest -m alone $(PYTEST_ARGS) || { r=$$?; [ $$r -eq 5 ] || rc=$$r; }; \
+	exit $$rc
 
 ## test-fast: unit tests only
 test-fast: $(STAMP)

@@ -26,6 +26,8 @@ import yaml
 from common.runtime.node import Node
 from deploy.compose import COMPOSE_FILE, interpolate
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("recorder", "sim", "controller", "reference", "hmi_gateway", "pilot")
 

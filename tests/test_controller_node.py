@@ -20,6 +20,8 @@ from services.sim.config import SimConfig, SimSettings
 from services.sim.node import SimNode
 from tests.conftest import xfail_if_host_starved
 
+pytestmark = pytest.mark.alone
+
 KEYS = Keys("tello")
 
 

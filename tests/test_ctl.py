@@ -25,6 +25,8 @@ from services.controller.node import ControllerNode
 from services.sim.config import SimConfig
 from services.sim.node import SimNode
 
+pytestmark = pytest.mark.alone
+
 CALLS = 50  # the study is 200 (bench/bench_ctl.py); CI runs 50
 ROOT = Path(__file__).resolve().parents[1]
 

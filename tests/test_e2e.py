@@ -19,7 +19,7 @@ import pytest
 from common.recording import read_records
 from deploy.compose import load_compose
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.alone, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 
 

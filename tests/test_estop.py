@@ -26,6 +26,8 @@ from services.sim.config import SimConfig
 from services.sim.node import SimNode
 from tests.stack import InProcessStack
 
+pytestmark = pytest.mark.alone
+
 KEYS = Keys("tello")
 
 

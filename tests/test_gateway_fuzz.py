@@ -30,6 +30,8 @@ from services.hmi_gateway.node import HmiGatewayNode
 from services.hmi_gateway.validate import REJECT_REASONS
 from tests.vectors import state_sample
 
+pytestmark = pytest.mark.alone
+
 OTHER_HOST = "127.0.0.2"  # also loopback on Linux, but not in the allowlist
 
 

@@ -18,6 +18,8 @@ from services.hmi_gateway.config import HmiGatewayConfig, UdpConfig
 from services.hmi_gateway.node import HmiGatewayNode
 from tests.vectors import state_sample
 
+pytestmark = pytest.mark.alone
+
 
 @pytest.fixture
 def gateway(make_cfg):

@@ -18,6 +18,8 @@ from common.runtime.client import Subscription
 from common.runtime.session import open_session
 from tests.conftest import free_port
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).parent.parent
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from tests.stack import InProcessStack
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.alone, pytest.mark.slow]
 
 
 def _fell(s: InProcessStack) -> bool:

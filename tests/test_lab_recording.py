@@ -25,6 +25,8 @@ from services.recorder.writer import SessionWriter
 from tests.mcap_read import Mcap, read_mcap
 from tests.scenarios import short_step_in_place
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

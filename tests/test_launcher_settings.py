@@ -24,6 +24,8 @@ from deploy.run_folder import write_run_record
 from deploy.settings import SettingsError
 from deploy.stack import Stack, StartError, wait_for_liveliness, wait_tcp
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {"TL_OUT": "runs/test", "TL_WAIT_FOR_START": "true", "TL_HMI_PORT": "50000"}
 

@@ -24,6 +24,8 @@ from common.runtime.client import declare_publisher
 from common.runtime.session import open_session
 from tests.conftest import free_port
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 

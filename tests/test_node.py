@@ -31,6 +31,8 @@ from common.runtime.inputs import LockstepTimeout
 from common.runtime.node import Node
 from common.runtime.pacing import Pacer
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

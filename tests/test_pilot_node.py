@@ -18,6 +18,8 @@ from services.hmi_gateway.node import HmiGatewayNode
 from services.pilot.config import PilotCodecConfig, PilotConfig, PilotRunConfig, PilotUdpConfig
 from services.pilot.node import PilotNode
 
+pytestmark = pytest.mark.alone
+
 
 class RobotSide(threading.Thread):
     """Answers HumanState(k) with RobotState(k) (CoM x moving at 0.1 m/s) and

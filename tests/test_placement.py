@@ -22,6 +22,8 @@ from deploy.placement import PlacementError, place
 from deploy.plan import compose_env, plan_stack
 from deploy.settings import SettingsError
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {"TL_OUT": "runs/test", "TL_WAIT_FOR_START": "true", "TL_HMI_PORT": "50000"}
 

@@ -34,7 +34,12 @@ from tests.conftest import xfail_if_host_starved
 # With every service in its own process these were host-bound (both CPUs ~90 % busy, the
 # sim missing 1-5 % of its periods); the default placement ("sides", docs/architecture.md)
 # leaves the margin, so they are a CI gate again.
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(600), pytest.mark.flaky(reruns=1)]
+pytestmark = [
+    pytest.mark.alone,
+    pytest.mark.slow,
+    pytest.mark.timeout(600),
+    pytest.mark.flaky(reruns=1),
+]
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -15,7 +15,12 @@ import pytest
 from deploy.matrix import run_matrix
 from tests.conftest import HOST_MISSED_SHARE, xfail_if_host_starved
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(900), pytest.mark.flaky(reruns=1)]
+pytestmark = [
+    pytest.mark.alone,
+    pytest.mark.slow,
+    pytest.mark.timeout(900),
+    pytest.mark.flaky(reruns=1),
+]
 
 
 def test_three_drawn_pilots_walk_velocity_tracking_in_realtime(tmp_path) -> None:

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from common.config import RecordConfig, ServiceConfig
 from common.messages import BY_KIND, Event, RobotState
@@ -20,6 +21,8 @@ from common.runtime.node import Node
 from services.recorder.config import RecorderConfig, RecorderTable
 from services.recorder.node import RecorderNode
 from tests.conftest import wait_until
+
+pytestmark = pytest.mark.alone
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -16,7 +16,7 @@ from services.reference.node import ReferenceNode
 from tests.reference_helpers import walking_config, walking_core
 from tests.test_reference_core import ScriptedPilot
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.alone, pytest.mark.timeout(120)]
 
 
 class Driver(Node):

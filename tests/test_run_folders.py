@@ -13,6 +13,8 @@ import pytest
 from deploy.run_folder import new_run_folder, point_latest
 from tests.scenarios import short_step_in_place
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

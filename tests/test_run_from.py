@@ -13,6 +13,8 @@ import pytest
 from common.recording import read_records
 from tests.scenarios import short_step_in_place
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

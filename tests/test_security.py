@@ -30,6 +30,8 @@ from deploy.certs import CertsError, identities, make_certs
 from deploy.security import SECURE_CONFIG, operator_zenoh
 from tests.conftest import free_port, wait_until
 
+pytestmark = pytest.mark.alone
+
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = Keys()
 

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from common.config import TimingConfig
 from common.keys import Keys
@@ -20,6 +21,8 @@ from common.runtime.client import Subscription, control, declare_publisher
 from common.runtime.session import open_session
 from services.sim.config import SimConfig, SimSettings
 from services.sim.node import SimNode
+
+pytestmark = pytest.mark.alone
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = load_robot()

@@ -44,6 +44,7 @@ def _netns_available() -> str | None:
 
 _why_not = _netns_available()
 pytestmark = [
+    pytest.mark.alone,
     pytest.mark.slow,
     # realtime on a shared 2-core VM: one rerun of a failed run (docs/results.md)
     pytest.mark.flaky(reruns=1),
