@@ -1,12 +1,18 @@
-"""Shared fixtures: a real Zenoh router on a free loopback port, and configs that use it."""
+"""Shared fixtures and helpers: a real Zenoh router on a free loopback port, configs that use
+it, and reference cores engaged from the start for tests of walking."""
 
 from __future__ import annotations
 
 import os
 import socket
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import pytest
+
+if TYPE_CHECKING:
+    from services.reference.config import ReferenceConfig
+    from services.reference.core import ReferenceCore
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -89,3 +95,24 @@ def wait_until(pred, timeout: float = 5.0) -> bool:
             return True
         time.sleep(0.02)
     return False
+
+
+# -- Reference cores for tests of walking: engaged from the start (no operator, no robot) --
+def walking_config(cfg: ReferenceConfig | None = None) -> ReferenceConfig:
+    """Engaged at the pilot's first tick, with or without a robot state, no ramp (the
+    stack's reference waits for an operator's engage, the pilot standing and the robot)."""
+    from services.reference.config import ReferenceConfig
+
+    cfg = cfg if cfg is not None else ReferenceConfig()
+    cfg.engage.auto = True
+    cfg.engage.min_dsp_s = 0.0
+    cfg.engage.max_pilot_speed = cfg.engage.max_pilot_lateral_speed = 1e9
+    cfg.engage.require_robot = False
+    cfg.engage.ramp_s = cfg.engage.blend_s = 0.0
+    return cfg
+
+
+def walking_core(cfg: ReferenceConfig | None = None) -> ReferenceCore:
+    from services.reference.core import ReferenceCore
+
+    return ReferenceCore(walking_config(cfg))

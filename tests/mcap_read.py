@@ -25,6 +25,7 @@ def read_mcap(path: str | Path) -> Mcap:
     with open(path, "rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
+        assert summary is not None, f"{path}: no summary section (the recorder writes one on close)"
         classes = {}
         for sid, schema in summary.schemas.items():
             if schema.encoding == "protobuf":

@@ -22,7 +22,7 @@ from services.pilot.node import make_core
 from services.reference.config import ReferenceConfig
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
-from tests.reference_helpers import walking_core
+from tests.conftest import walking_core
 
 
 @pytest.mark.slow

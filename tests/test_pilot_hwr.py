@@ -14,7 +14,7 @@ from services.hmi_gateway.validate import InboundValidator
 from services.pilot.config import PilotConfig
 from services.pilot.node import make_core
 from services.reference.config import ReferenceConfig
-from tests.reference_helpers import walking_core
+from tests.conftest import walking_core
 
 DT = 0.001
 

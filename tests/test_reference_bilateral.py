@@ -15,7 +15,7 @@ from services.reference.bilateral import BilateralLaw, saturate
 from services.reference.config import ReferenceConfig
 from services.reference.foothold import WalkSpeed, lateral_step, next_dcm_cap, sagittal_step
 from services.reference.scaling import Scaling
-from tests.reference_helpers import walking_core
+from tests.conftest import walking_core
 
 G = 9.81
 W_H, W_R = lip.lip_omega(G, 1.05), lip.lip_omega(G, 0.58)

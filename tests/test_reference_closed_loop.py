@@ -12,7 +12,7 @@ import pytest
 
 from common import lip
 from common.messages import ReferenceFlags
-from tests.reference_helpers import walking_core
+from tests.conftest import walking_core
 from tests.test_reference_core import ScriptedPilot
 
 pytestmark = pytest.mark.slow

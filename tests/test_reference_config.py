@@ -14,7 +14,7 @@ from common.config import ConfigError, load
 from common.messages import HapticFlags, HumanState
 from services.reference.config import ReferenceConfig
 from services.reference.core import ReferenceCore
-from tests.reference_helpers import walking_core
+from tests.conftest import walking_core
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,7 +13,7 @@ from common import lip
 from common.messages import LEFT, RIGHT, HumanState, Phase, ReferenceFlags, RobotState
 from services.reference.config import ReferenceConfig
 from services.reference.core import ReferenceCore
-from tests.reference_helpers import walking_core
+from tests.conftest import walking_core
 
 G = 9.81
 

@@ -41,7 +41,7 @@ from services.reference.config import ReferenceConfig
 from services.reference.core import ReferenceCore
 from services.reference.modes import TRANSITIONS, Mode, ModeMachine
 from services.reference.output import ReferenceOutput
-from tests.reference_helpers import walking_core
+from tests.conftest import walking_core
 from tests.test_reference_core import ScriptedPilot
 from tests.test_reference_engagement import PausingPilot, standing_robot
 

@@ -13,7 +13,7 @@ from common.runtime.client import alive_services, control
 from common.runtime.node import Node
 from services.reference.config import ReferenceConfig
 from services.reference.node import ReferenceNode
-from tests.reference_helpers import walking_config, walking_core
+from tests.conftest import walking_config, walking_core
 from tests.test_reference_core import ScriptedPilot
 
 pytestmark = [pytest.mark.alone, pytest.mark.timeout(120)]
