@@ -57,7 +57,9 @@ x-after-recorder: &after-recorder
 services:
   router:
     <<: *service
-    command: python -m deploy.router --listen ${TL_ROUTER_LISTEN:-tcp/127.0.0.1:7447}
+    command: >-
+      python -m deploy.router --listen ${TL_ROUTER_LISTEN:-tcp/127.0.0.1:7447}
+      --rt-priority ${TL_RT_PRIORITY:-1}
     healthcheck:
       <<: *health
       test: [CMD, python, -m, deploy.status, --health, router, --router, "${TL_ROUTER:-tcp/127.0.0.1:7447}"]

@@ -18,6 +18,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"endpoint to listen on (repeatable; default {DEFAULT_LISTEN}; "
         "use tcp/0.0.0.0:7447 across hosts)",
     )
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="scheduling of every thread, as the services' timing.rt_priority: 0 = the "
+        "normal policy, 1..99 = SCHED_FIFO (give it the stack's level, or the stack's "
+        "SCHED_FIFO services can starve it); default: as the parent's",
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -29,7 +38,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run(args: argparse.Namespace) -> int:
     """Listen until SIGTERM or SIGINT; exit 0 then (1: cannot listen, 2: config error)."""
     from common.config import ConfigError, ServiceConfig, load
-    from common.process import arm_exit_watchdog, close_bounded, leave, stop_with_parent
+    from common.process import (
+        arm_exit_watchdog,
+        close_bounded,
+        leave,
+        set_rt_priority,
+        stop_with_parent,
+    )
     from common.runtime.session import open_router
 
     stop = threading.Event()
@@ -37,6 +52,15 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     stop_with_parent()
     listen = args.listen or [DEFAULT_LISTEN]
+    if args.rt_priority is not None:  # before the session: Zenoh's threads inherit it
+        try:
+            applied = set_rt_priority(args.rt_priority, "router")
+        except ValueError as exc:
+            print(f"router: config error: --rt-priority: {exc}", file=sys.stderr)
+            return 2
+        if args.rt_priority and not applied:
+            print("router: timing.rt_priority not applied (no CAP_SYS_NICE or RLIMIT_RTPRIO)",
+                  file=sys.stderr, flush=True)  # fmt: skip
     try:
         # The transport settings must match the peers': TELE_ZENOH__LOWLATENCY as theirs;
         # TELE_ZENOH__CONFIG_FILE, __CERTS, __IDENTITY: the secure profile (docs/security.md).

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import inspect
 import subprocess
@@ -12,6 +13,7 @@ import pytest
 
 from common.config import ServiceConfig
 from common.runtime.service import load_service_config, service_argparser
+from deploy import router
 from deploy.compose import ComposeError, interpolate, load_compose
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,6 +61,10 @@ def test_every_compose_command_is_a_valid_service_config(tmp_path) -> None:
     for spec in specs:
         if spec.name == "router":
             assert spec.argv[1:3] == ("-m", "deploy.router")
+            parser = argparse.ArgumentParser()
+            router.add_arguments(parser)
+            # at the stack's SCHED_FIFO level, as every service (none of them starves it)
+            assert parser.parse_args(list(spec.argv[3:])).rt_priority == 1
             continue
         assert spec.argv[1:3] == ("-m", f"services.{spec.name}")
         args = service_argparser(spec.name).parse_args(list(spec.argv[3:]))

@@ -508,6 +508,37 @@ def test_rt_priority_puts_every_thread_of_a_service_on_sched_fifo(
             assert b"timing.rt_priority not applied" in proc.stderr.read()
 
 
+def test_the_router_takes_the_stacks_rt_priority_and_a_bad_one_is_a_config_error() -> None:
+    from tests.conftest import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "deploy.router", "--listen", endpoint, "--rt-priority", "1"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        assert b"listening" in proc.stdout.readline()
+        threads = _thread_policies(proc.pid)
+        if _may_use_sched_fifo():
+            assert all(p == os.SCHED_FIFO and prio == 1 for _, p, prio in threads), threads
+        else:
+            assert all(p == os.SCHED_OTHER for _, p, _ in threads), threads
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5.0) == 0
+        if not _may_use_sched_fifo():
+            assert b"rt_priority not applied" in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    bad = subprocess.run(
+        [sys.executable, "-m", "deploy.router", "--listen", endpoint, "--rt-priority", "100"],
+        capture_output=True, timeout=30,
+    )  # fmt: skip
+    assert bad.returncode == 2
+    assert b"--rt-priority" in bad.stderr and b"1..99" in bad.stderr
+
+
 @pytest.mark.parametrize("value", ["100", "-1"])
 def test_bad_rt_priority_is_a_config_error(router_endpoint, value: str) -> None:
     from common.process import set_rt_priority

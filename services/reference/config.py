@@ -214,7 +214,7 @@ class DspHoldConfig:
     polygon_outside: Literal["hold", "lateral"] = "hold"
     # hold a piloted DSP early, once the robot's DCM reaches the support polygon shrunk by
     # early_margin (and the DSP is early_min_s old): later there is no CoP left to stop it
-    # (tried, not better: docs/reference.md)
+    # (tried, not better: docs/reference.md; again in the nineteenth session, docs/results.md)
     # the rest point: "orbit" (the next SSP's start on the target orbits, moved into the
     # polygon) or "stop" (the robot's DCM at the hold's start, moved into the polygon: the
     # least the feet are asked; tried, worse: no weight shift before the next SSP)
