@@ -512,6 +512,7 @@ def test_the_router_takes_the_stacks_rt_priority_and_a_bad_one_is_a_config_error
     from tests.conftest import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
+    allowed = _may_use_sched_fifo()
     proc = subprocess.Popen(
         [sys.executable, "-m", "deploy.router", "--listen", endpoint, "--rt-priority", "1"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -519,13 +520,13 @@ def test_the_router_takes_the_stacks_rt_priority_and_a_bad_one_is_a_config_error
     try:
         assert b"listening" in proc.stdout.readline()
         threads = _thread_policies(proc.pid)
-        if _may_use_sched_fifo():
+        if allowed:
             assert all(p == os.SCHED_FIFO and prio == 1 for _, p, prio in threads), threads
         else:
             assert all(p == os.SCHED_OTHER for _, p, _ in threads), threads
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=5.0) == 0
-        if not _may_use_sched_fifo():
+        if not allowed:
             assert b"rt_priority not applied" in proc.stderr.read()
     finally:
         if proc.poll() is None:
