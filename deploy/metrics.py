@@ -116,6 +116,11 @@ def compute_metrics(
     m["fault_reasons"] = sorted({str(e["payload"].get("reason", "")) for e in faults})
     m["packets_rejected"] = _rejected(tables.get("health/hmi_gateway"))
     m["sim_ticks_missed_share"] = _ticks_missed(tables.get("health/sim"), m["sim_time_s"])
+    m["human_side_missed_share"] = {
+        name: share
+        for name in ("reference", "pilot")
+        if (share := _periods_missed(tables.get(f"health/{name}"))) is not None
+    }
     if status is not None and len(status):
         solved = status["qp_status"] == 0
         m["qp_solved_share"] = float(solved.mean())
@@ -259,6 +264,21 @@ def _ticks_missed(health: np.ndarray | None, sim_time_s: float) -> float | None:
     missed = float(health[-1]["counters"].get("overruns", 0))  # the sim's last Health
     stepped = sim_time_s / DT  # caught-up periods included
     return min(1.0, missed / stepped)
+
+
+def _periods_missed(health: np.ndarray | None) -> float | None:
+    """Realtime: the share of a paced loop's 1 ms periods it missed between its first and
+    its last Health (the reference steps them on return, ``realtime.max_catch_up_ticks``;
+    the pilot's body lives them; the UDP packets of those periods are not sent); None in
+    lockstep or with fewer than two Health messages."""
+    if health is None or len(health) < 2:
+        return None
+    first, last = health[0], health[-1]
+    span = float(last["t"] - first["t"])
+    if span <= 0.0:
+        return None
+    missed = last["counters"].get("overruns", 0) - first["counters"].get("overruns", 0)
+    return min(1.0, max(0.0, float(missed)) * DT / span)
 
 
 def _rejected(health: np.ndarray | None) -> dict[str, int]:

@@ -117,6 +117,11 @@ def _markdown(m: dict[str, Any], figures: list[str]) -> str:
             "| sim 1 ms periods missed, stepped late (realtime) | "
             f"{100 * m['sim_ticks_missed_share']:.2f} % |"
         )
+        if m.get("human_side_missed_share"):
+            shares = ", ".join(
+                f"{name} {100 * v:.1f} %" for name, v in m["human_side_missed_share"].items()
+            )
+            lines.append(f"| human side 1 ms periods missed (realtime) | {shares} |")
         lines.append(
             f"| QP solve p50 / p99 | {m['qp_solve_ms']['p50']:.3f} / "
             f"{m['qp_solve_ms']['p99']:.3f} ms |"

@@ -7,8 +7,9 @@ import time
 import numpy as np
 import pytest
 
+from common import lip
 from common.config import ServiceConfig
-from common.messages import Event, HapticCommand, Reference, ReferenceFlags, RobotState
+from common.messages import Event, HapticCommand, Phase, Reference, ReferenceFlags, RobotState
 from common.runtime.client import alive_services, control
 from common.runtime.node import Node
 from services.reference.config import ReferenceConfig
@@ -235,3 +236,35 @@ def test_realtime_engagement_over_control_events_and_health(make_cfg):
         node.stop()
         node.join()
         drv.close()
+
+
+def test_realtime_missed_periods_keep_the_pilots_step_times_on_the_wall_clock(make_cfg):
+    """A loop that gets one period in three (its CPU elsewhere) still times the pilot's
+    steps at their length: the missed periods are stepped too (a seen fall: the swing fit
+    said T_SSP = 0.1 s for a 0.25 s swing when the loop lost half its periods)."""
+
+    def measured_ssp(every: int) -> list[float]:
+        cfg = walking_config(make_cfg(ReferenceConfig))
+        cfg.timing.mode = "realtime"
+        node = ReferenceNode(cfg)
+        pilot = ScriptedPilot()
+        ssp: list[float] = []  # the SSP measured at each of the pilot's touchdowns
+        g = node.core.gait
+        try:
+            for k in range(every - 1, 2500, every):
+                before = node.core.hwr.phase
+                node._tick(k, None, pilot.state(k), missed=every - 1)
+                if before == Phase.SSP and node.core.hwr.phase == Phase.DSP:
+                    ssp.append(g.t_ssp_prior)
+            assert node.counters.get("catch_up_ticks", 0) == (2500 // every) * (every - 1)
+        finally:
+            node.close()
+        return sorted(ssp)
+
+    every_tick, starved = measured_ssp(1), measured_ssp(3)
+    core, pilot = walking_core(), ScriptedPilot()
+    seen = lip.detected_gait(pilot.t_ssp, pilot.t_dsp, pilot.z_cl, core.swing_on_z,
+                             core.gait.contact_z)[0]  # fmt: skip  # the thresholds' view
+    assert len(every_tick) >= 6 and abs(len(starved) - len(every_tick)) <= 1
+    assert abs(np.median(every_tick) - seen) < 0.003, (every_tick, seen)
+    assert abs(np.median(starved) - seen) < 0.005, (starved, seen)

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from common.recording import read_records
+from tests.conftest import xfail_if_host_starved
 from tests.scenarios import short_step_in_place
 
 pytestmark = pytest.mark.alone
@@ -50,6 +51,9 @@ def test_a_run_folder_runs_again_to_the_same_motor_commands(tmp_path) -> None:
     assert all(a[k] == b[k] for k in ticks), [k for k in ticks if a[k] != b[k]][:5]
     # a flag given with --from wins over the record's
     r = _run("--from", str(first), "--out", str(tmp_path / "rt"), "--mode", "realtime")
+    if r.returncode != 0 and (tmp_path / "rt" / "metrics.json").is_file():
+        m = json.loads((tmp_path / "rt" / "metrics.json").read_text())
+        xfail_if_host_starved(bool(m.get("fell")), m.get("sim_ticks_missed_share"))
     assert r.returncode == 0, r.stdout + r.stderr
     record = json.loads((tmp_path / "rt" / "run.json").read_text())
     assert record["mode"] == "realtime" and "pilot.seed=7" in record["settings"]

@@ -285,6 +285,17 @@ class LockstepConfig:
 
 
 @dataclass
+class RealtimeConfig:
+    # periods the loop missed (its CPU was elsewhere) are stepped too, without new inputs,
+    # up to this many at once: the pilot's phase times (T_SSP, T_DSP, the Eq. 14 fit) stay
+    # on the wall clock the pilot and the sim keep (sim.max_catch_up_ticks)
+    max_catch_up_ticks: int = 50
+
+    def __post_init__(self) -> None:
+        check_table(self, "realtime.", max_catch_up_ticks=(0, None))
+
+
+@dataclass
 class ReferenceConfig(ServiceConfig):
     phase: PhaseDetectionConfig = field(default_factory=PhaseDetectionConfig)
     step_timing: StepTimingConfig = field(default_factory=StepTimingConfig)
@@ -295,3 +306,4 @@ class ReferenceConfig(ServiceConfig):
     dsp_hold: DspHoldConfig = field(default_factory=DspHoldConfig)
     engage: EngageConfig = field(default_factory=EngageConfig)
     lockstep: LockstepConfig = field(default_factory=LockstepConfig)
+    realtime: RealtimeConfig = field(default_factory=RealtimeConfig)

@@ -9,7 +9,9 @@ simulated time and brings the robot to rest, and a HumanState of the current tic
 it back in step. A missing RobotState is waited for (the robot side owns time).
 
 realtime: paced at 1/dt; each tick takes the newest HumanState and RobotState (or none),
-the core holds the last ones and declares the pilot stale after 100 ms without data. The
+the core holds the last ones and declares the pilot stale after 100 ms without data.
+Periods the loop missed are stepped first, without inputs (``realtime.max_catch_up_ticks``),
+so the pilot's phase times stay on the wall clock. The
 inputs are aged on this process's monotonic clock; the outputs are stamped on the robot's
 time: the newest RobotState's tick plus the ticks elapsed since it arrived (tick -1
 before the first RobotState). See docs/architecture.md, "Time".
@@ -118,9 +120,38 @@ class ReferenceNode(Node):
             at = self._robot_at
             tick = -1 if at is None else self._robot_tick + int((now - at) / dt)
             t = now - self._t_start
+            if missed:
+                self._catch_up(tick, t, missed)
         self.stamp = tick
         self._take_pending(tick)
         return self._output(self._step(human, robot, tick, t))
+
+    def _catch_up(self, tick: int, t: float, missed: int) -> None:
+        """The periods the loop missed, stepped with no new inputs before this tick's: the
+        pilot's phase clock (hwr.t, the swing fit's samples) counts ticks, so a loop that
+        lost half its periods timed the pilot's steps at half their length (a seen fall:
+        T_SSP 0.1 s for a 0.25 s swing). Their events go out; their outputs are
+        superseded by this tick's."""
+        dt = self.cfg.timing.dt
+        n = min(missed, self.cfg.realtime.max_catch_up_ticks)
+        if missed > n:
+            self.count("stalls")
+        self.count("catch_up_ticks", n)
+        for j in range(n, 0, -1):
+            k = tick - j if tick >= 0 else -1
+            self._take_pending(k)
+            out = self._step(None, None, k, t - j * dt)
+            self._follow(out.events)
+            for kind, payload in out.events:
+                self.event(kind, tick=k, t=k * dt, **payload)
+
+    def _follow(self, events: list[tuple[str, dict]]) -> None:
+        """The node's state follows the pilot's: degraded while it is stale."""
+        for kind, _ in events:
+            if kind == "pilot_stale":
+                self.set_state("degraded")
+            elif kind == "pilot_resumed" and self.state == "degraded":
+                self.set_state("active")
 
     def _output(self, out: ReferenceOutput) -> Output:
         msgs: list[tuple[str, Any]] = []
@@ -130,11 +161,7 @@ class ReferenceNode(Node):
             flags = out.haptic.flags | HapticFlags.ESTOP
             out.haptic = out.haptic.replace(force=np.zeros(2), flags=flags)
         msgs.append(("haptic", out.haptic))
-        for kind, _ in out.events:
-            if kind == "pilot_stale":
-                self.set_state("degraded")
-            elif kind == "pilot_resumed" and self.state == "degraded":
-                self.set_state("active")
+        self._follow(out.events)
         self.last_output = out
         return Output(out.haptic.tick, out.haptic.t, msgs, out.events)
 
