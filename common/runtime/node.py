@@ -220,6 +220,16 @@ class Node:
     def count(self, name: str, n: int = 1) -> None:
         self.counters.add(name, n)
 
+    def catch_up(self, missed: int, cap: int) -> int:
+        """How many of the ``missed`` periods a realtime stage steps on its return (at most
+        ``cap``), counted as ``catch_up_ticks``; more missed than that is a ``stall``."""
+        n = min(missed, max(0, cap))
+        if missed > n:
+            self.count("stalls")
+        if n:
+            self.count("catch_up_ticks", n)
+        return n
+
     def record_tick(self, seconds: float) -> None:
         self.stats.add(seconds)
 

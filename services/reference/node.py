@@ -133,11 +133,7 @@ class ReferenceNode(Node):
         T_SSP 0.1 s for a 0.25 s swing). Their events go out; their outputs are
         superseded by this tick's."""
         dt = self.cfg.timing.dt
-        n = min(missed, self.cfg.realtime.max_catch_up_ticks)
-        if missed > n:
-            self.count("stalls")
-        self.count("catch_up_ticks", n)
-        for j in range(n, 0, -1):
+        for j in range(self.catch_up(missed, self.cfg.realtime.max_catch_up_ticks), 0, -1):
             k = tick - j if tick >= 0 else -1
             self._take_pending(k)
             out = self._step(None, None, k, t - j * dt)

@@ -145,13 +145,7 @@ class SimNode(Node):
             self.set_state("active")
         # The periods this process lost (the CPU was elsewhere) pass for the robot too,
         # under the command it holds: sim time stays on the wall clock the pilot keeps.
-        max_catch_up = max(0, self.cfg.sim.max_catch_up_ticks)
-        catch_up = min(missed, max_catch_up)
-        if missed > max_catch_up:
-            self.count("stalls")
-        if catch_up:
-            self.count("catch_up_ticks", catch_up)
-        for _ in range(1 + catch_up):
+        for _ in range(1 + self.catch_up(missed, self.cfg.sim.max_catch_up_ticks)):
             self.core.step(cmd)
             self.steps += 1
 
