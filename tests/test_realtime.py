@@ -74,6 +74,9 @@ def test_realtime_velocity_tracking(tmp_path) -> None:
     assert m["touchdown_sync_ms"]["n"] > 80 and m["touchdown_sync_ms"]["p50"] < 60.0
     assert m["dcm_error_rms"]["sagittal"] < 0.05
     assert m["sim_ticks_missed_share"] is not None
+    # the human side's paced loops report what they missed (0.5-0.6 % on this machine)
+    assert set(m["human_side_missed_share"]) == {"reference", "pilot"}
+    assert all(0.0 <= v < 1.0 for v in m["human_side_missed_share"].values())
 
 
 def test_realtime_backward(tmp_path) -> None:
