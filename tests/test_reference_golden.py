@@ -368,8 +368,8 @@ def run_closed_loop(name: str) -> str:
     d = Digest()
 
     class Recorded(ReferenceCore):
-        def step(self, human, robot, tick, t):  # type: ignore[override]
-            return d.add(super().step(human, robot, tick, t))
+        def step(self, human, robot, tick, t, ticks=1):  # type: ignore[override]
+            return d.add(super().step(human, robot, tick, t, ticks))
 
     saved = reference_node.ReferenceCore
     reference_node.ReferenceCore = Recorded

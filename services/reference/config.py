@@ -286,9 +286,9 @@ class LockstepConfig:
 
 @dataclass
 class RealtimeConfig:
-    # periods the loop missed (its CPU was elsewhere) are stepped too, without new inputs,
-    # up to this many at once: the pilot's phase times (T_SSP, T_DSP, the Eq. 14 fit) stay
-    # on the wall clock the pilot and the sim keep (sim.max_catch_up_ticks)
+    # periods the loop missed (its CPU was elsewhere) pass in its next tick, up to this
+    # many: the pilot's phase times (T_SSP, T_DSP, the Eq. 14 fit) stay on the wall clock
+    # the pilot and the sim keep (sim.max_catch_up_ticks)
     max_catch_up_ticks: int = 50
 
     def __post_init__(self) -> None:

@@ -45,6 +45,7 @@ class ReferenceCore:
     def __init__(self, cfg: ReferenceConfig) -> None:
         self.cfg = cfg
         self.dt = cfg.timing.dt
+        self.tick_dt = self.dt  # the length of the tick being stepped (see step)
         hu, rm = cfg.human, cfg.robot_model
         self.omega_h = cfg.omega_human
         self.omega_r = cfg.omega_robot
@@ -138,10 +139,20 @@ class ReferenceCore:
 
     # -- the tick ---------------------------------------------------------------------------
     def step(
-        self, human: HumanState | None, robot: RobotState | None, tick: int, t: float
+        self,
+        human: HumanState | None,
+        robot: RobotState | None,
+        tick: int,
+        t: float,
+        ticks: int = 1,
     ) -> ReferenceOutput:
         """One tick. ``t`` ages the inputs (the caller's clock); the outputs are stamped
-        ``tick`` and ``tick * dt``, the robot's time (docs/architecture.md, "Time")."""
+        ``tick`` and ``tick * dt``, the robot's time (docs/architecture.md, "Time").
+
+        ``ticks``: how many periods of dt this tick stands for. A realtime loop that missed
+        periods steps them in one (the phase clocks and flows advance ``ticks * dt``), so
+        the pilot's step times stay on the wall clock at no extra work."""
+        self.tick_dt = self.dt if ticks == 1 else ticks * self.dt
         fresh = self.inputs.take(human, robot, t)
         if robot is not None and self.origin is None:
             self.origin = (self.inputs.r_com[0], self.inputs.r_com[1])
@@ -180,7 +191,9 @@ class ReferenceCore:
                 )
             )
         # -- frontal: the pilot's own lateral motion (or the autonomous model) --------------
-        y_h, yd_h, f_h_y, width_h = self.lateral.step(self.inputs.human, transition, self._origin())
+        y_h, yd_h, f_h_y, width_h = self.lateral.step(
+            self.inputs.human, transition, self._origin(), self.tick_dt
+        )
         if self.lateral.jump_event:
             self.lateral.jump_event = False
             events.append(("info", {"pilot_jump": True, "jumps": self.lateral.pilot_jumps}))
@@ -234,7 +247,7 @@ class ReferenceCore:
                 if self.gait.detector.phase == Phase.SSP:  # the pilot is already mid-step
                     return D2S, self.gait.detector.stance
                 return NONE, hwr.stance
-            return self.standstill.phase()
+            return self.standstill.phase(self.tick_dt)
         if upd is not None and upd.transition != NONE:
             return upd.transition, upd.stance
         return NONE, hwr.stance
@@ -244,14 +257,14 @@ class ReferenceCore:
         hwr, g, inp, auto = self.hwr, self.gait, self.inputs, self.modes.autonomous
         h = inp.human
         if transition == S2D:
-            g.touchdown(hwr.t, auto)
+            g.touchdown(hwr.t + self.tick_dt, auto)
         elif transition == D2S:
             z_swing = inp.h_feet[1 - stance][2] if h is not None else self.swing_on_z
-            g.liftoff(hwr.t, hwr.holding, auto, z_swing)
+            g.liftoff(hwr.t + self.tick_dt, hwr.holding, auto, z_swing)
         if ((hwr.phase == Phase.SSP and transition == NONE) or transition == D2S) and not (
             auto or not fresh or h is None
         ):
-            t_phase = 0.0 if transition == D2S else hwr.t + self.dt
+            t_phase = 0.0 if transition == D2S else hwr.t + self.tick_dt
             g.swing_sample(t_phase, inp.h_feet[1 - stance][2])
         hwr.t_ssp, hwr.t_dsp = g.t_ssp, g.t_dsp
         # a piloted DSP that outlasts the T_DSP Eq. 6 planned with is held (the autonomous
@@ -267,7 +280,7 @@ class ReferenceCore:
             and hwr.phase == Phase.DSP
             and transition == NONE
             and not hwr.holding
-            and hwr.t + self.dt >= hold.early_min_s
+            and hwr.t + self.tick_dt >= hold.early_min_s
             and self.lateral.dcm_leaving_support()
         ):
             hwr.hold_after = hwr.t  # held from this tick on
@@ -277,8 +290,8 @@ class ReferenceCore:
         x_h = 0.0 if self.modes.autonomous or self.inputs.human is None else self.inputs.h_com[0]
         if self.ramp_left > 0.0:  # back from a standstill: the lean ramps in, no 2-step sprint
             x_h *= 1.0 - self.ramp_left / self.ramp_s
-            self.ramp_left = max(0.0, self.ramp_left - self.dt)
-        ev = self.hwr.step(transition, stance, self.dt, x_h)
+            self.ramp_left = max(0.0, self.ramp_left - self.tick_dt)
+        ev = self.hwr.step(transition, stance, self.tick_dt, x_h)
         self.modes.after_hwr(self.hwr.holding)
         return ev
 
@@ -294,7 +307,7 @@ class ReferenceCore:
             self.gait.detect(inp.h_feet)
         pilot_fresh = inp.pilot_fresh(t, self.stale_timeout)
         robot_known = inp.robot_fresh(t, self.stale_timeout)
-        eng.watch(pilot_fresh and self.gait.detector.phase == Phase.DSP, self.dt)
+        eng.watch(pilot_fresh and self.gait.detector.phase == Phase.DSP, self.tick_dt)
         if inp.human is None or not eng.safe_to_couple(pilot_fresh, robot_known, inp.h_vel):
             return False
         self._couple()

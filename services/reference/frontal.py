@@ -34,7 +34,7 @@ class FrontalReference:
         self.cfg = cfg
         self.inputs, self.gait, self.hwr, self.scaling, self.law = inputs, gait, hwr, scaling, law
         self.width_limits = width_limits
-        self.dt = cfg.timing.dt
+        self.tick_dt = cfg.timing.dt  # this tick's length (step)
         self.omega_h, self.omega_r = cfg.omega_human, cfg.omega_robot
         self.lip_force_h = cfg.human.mass * self.omega_h**2  # m_H w_H^2: F = this (y - p)
         self.lip_force_r = cfg.robot_model.mass * self.omega_r**2
@@ -134,13 +134,15 @@ class FrontalReference:
 
     # -- the tick -------------------------------------------------------------------------------
     def step(
-        self, h: HumanState | None, transition: int, origin: Origin
+        self, h: HumanState | None, transition: int, origin: Origin, tick_dt: float
     ) -> tuple[float, float, float, float]:
-        """This tick's pilot-frame lateral (y, yd, F_H, stance width)."""
+        """This tick's pilot-frame lateral (y, yd, F_H, stance width); the tick lasts
+        ``tick_dt`` (one dt, or the periods a realtime loop missed with it)."""
+        self.tick_dt = tick_dt
         hwr, inp = self.hwr, self.inputs
         if self.model.active:
             fm = self.model
-            fm.tick(hwr.phase, transition, self.dt)
+            fm.tick(hwr.phase, transition, tick_dt)
             if transition == D2S and fm.robot_frame and inp.robot_ok:
                 # re-start each SSP from the robot as measured: plans stay closed loop
                 feet = inp.r_feet
@@ -194,7 +196,7 @@ class FrontalReference:
             w = self.blend_left / self.blend_s
             y_h += w * self.blend_dy
             yd_h += w * self.blend_dyd
-            self.blend_left = max(0.0, self.blend_left - self.dt)
+            self.blend_left = max(0.0, self.blend_left - tick_dt)
         self.prev_y = (y_h, yd_h)
         return y_h, yd_h, f_h, width
 
@@ -264,7 +266,7 @@ class FrontalReference:
             state = (inp.r_com[1], inp.r_vel[1])
             self._lateral_target()
         rest, cop = self._y_hold_target
-        y, yd, ydd = lip.dsp_hold_flow(*state, rest, cop, self.omega_r, self.dt)
+        y, yd, ydd = lip.dsp_hold_flow(*state, rest, cop, self.omega_r, self.tick_dt)
         out = ((y - origin[1]) / sc.length, yd / sc.velocity)
         self.prev_y = out
         return (y, yd), (out[0], out[1], self.cfg.robot_model.mass * ydd / law.force_scale)
@@ -342,8 +344,8 @@ class FrontalReference:
             lo, hi = self._y_hold_target[1]
             p = (2.0 * xi[0] - rest[0], min(max(2.0 * xi[1] - rest[1], lo), hi))
         self.hold_cop = p
-        x1, xd1 = lip.ssp_flow(x - p[0], xd, w, self.dt)
-        y1, yd1 = lip.ssp_flow(y - p[1], yd, w, self.dt)
+        x1, xd1 = lip.ssp_flow(x - p[0], xd, w, self.tick_dt)
+        y1, yd1 = lip.ssp_flow(y - p[1], yd, w, self.tick_dt)
         xdd, ydd = w * w * x1, w * w * y1
         self.x_hold, self.y_hold = (p[0] + x1, xd1), (p[1] + y1, yd1)
         # back into the HWR (pilot scale): com_x = ox + s (stance_world + x_H)

@@ -60,10 +60,9 @@ class GaitEstimator:
         """The pilot's phase from its foot heights (rows LEFT, RIGHT)."""
         return self.detector.update(feet[0][2], feet[1][2])
 
-    def touchdown(self, t_phase: float, autonomous: bool) -> None:
-        """SSP -> DSP after ``t_phase`` s of SSP: a pilot's SSP is measured, its fit kept
-        as the next swing's prior."""
-        measured = t_phase + self.dt
+    def touchdown(self, measured: float, autonomous: bool) -> None:
+        """SSP -> DSP after ``measured`` s of SSP (this tick's included): a pilot's SSP is
+        measured, its fit kept as the next swing's prior."""
         self.dsp_valid = not autonomous  # a pilot touchdown: its DSP can be timed
         if not autonomous:
             st = self.st
@@ -71,12 +70,12 @@ class GaitEstimator:
             if self.fit.fit is not None:
                 self.swing_z_prior = (self.fit.fit.t_ssp, self.fit.fit.z_cl)
 
-    def liftoff(self, t_phase: float, held: bool, autonomous: bool, z_swing: float) -> None:
-        """DSP -> SSP after ``t_phase`` s of DSP: T_DSP filtered, the swing's fit begun."""
+    def liftoff(self, measured: float, held: bool, autonomous: bool, z_swing: float) -> None:
+        """DSP -> SSP after ``measured`` s of DSP (this tick's included): T_DSP filtered,
+        the swing's fit begun."""
         # a held DSP (the pilot lingered) is not the walking DSP Eq. 6 plans with:
         # it would make the next steps plan for a coasting DSP that is then held
         if self.dsp_valid and not held:
-            measured = t_phase + self.dt
             a = self.st.dsp_filter
             self.t_dsp = (1.0 - a) * self.t_dsp + a * measured
         self.fit.begin(z_swing, *self.swing_z_prior)

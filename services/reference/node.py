@@ -10,8 +10,8 @@ it back in step. A missing RobotState is waited for (the robot side owns time).
 
 realtime: paced at 1/dt; each tick takes the newest HumanState and RobotState (or none),
 the core holds the last ones and declares the pilot stale after 100 ms without data.
-Periods the loop missed are stepped first, without inputs (``realtime.max_catch_up_ticks``),
-so the pilot's phase times stay on the wall clock. The
+Periods the loop missed pass in its next tick (``realtime.max_catch_up_ticks``; the core's
+``ticks``), so the pilot's phase times stay on the wall clock. The
 inputs are aged on this process's monotonic clock; the outputs are stamped on the robot's
 time: the newest RobotState's tick plus the ticks elapsed since it arrived (tick -1
 before the first RobotState). See docs/architecture.md, "Time".
@@ -105,6 +105,7 @@ class ReferenceNode(Node):
         self, tick: int, robot: RobotState | None, human: HumanState | None, missed: int = 0
     ) -> Output:
         dt = self.cfg.timing.dt
+        ticks = 1
         if self.lockstep:
             if self.pilot_lost and human is not None:
                 self.pilot_lost = False  # back in step: wait for the pilot again from k + 1
@@ -120,34 +121,13 @@ class ReferenceNode(Node):
             at = self._robot_at
             tick = -1 if at is None else self._robot_tick + int((now - at) / dt)
             t = now - self._t_start
-            if missed:
-                self._catch_up(tick, t, missed)
+            # the periods this loop missed pass in this tick (the phase clocks keep the
+            # wall clock: a loop that lost half its periods timed the pilot's 0.25 s
+            # swings at 0.1 s, and the robot fell in place)
+            ticks += self.catch_up(missed, self.cfg.realtime.max_catch_up_ticks)
         self.stamp = tick
         self._take_pending(tick)
-        return self._output(self._step(human, robot, tick, t))
-
-    def _catch_up(self, tick: int, t: float, missed: int) -> None:
-        """The periods the loop missed, stepped with no new inputs before this tick's: the
-        pilot's phase clock (hwr.t, the swing fit's samples) counts ticks, so a loop that
-        lost half its periods timed the pilot's steps at half their length (a seen fall:
-        T_SSP 0.1 s for a 0.25 s swing). Their events go out; their outputs are
-        superseded by this tick's."""
-        dt = self.cfg.timing.dt
-        for j in range(self.catch_up(missed, self.cfg.realtime.max_catch_up_ticks), 0, -1):
-            k = tick - j if tick >= 0 else -1
-            self._take_pending(k)
-            out = self._step(None, None, k, t - j * dt)
-            self._follow(out.events)
-            for kind, payload in out.events:
-                self.event(kind, tick=k, t=k * dt, **payload)
-
-    def _follow(self, events: list[tuple[str, dict]]) -> None:
-        """The node's state follows the pilot's: degraded while it is stale."""
-        for kind, _ in events:
-            if kind == "pilot_stale":
-                self.set_state("degraded")
-            elif kind == "pilot_resumed" and self.state == "degraded":
-                self.set_state("active")
+        return self._output(self._step(human, robot, tick, t, ticks))
 
     def _output(self, out: ReferenceOutput) -> Output:
         msgs: list[tuple[str, Any]] = []
@@ -157,18 +137,22 @@ class ReferenceNode(Node):
             flags = out.haptic.flags | HapticFlags.ESTOP
             out.haptic = out.haptic.replace(force=np.zeros(2), flags=flags)
         msgs.append(("haptic", out.haptic))
-        self._follow(out.events)
+        for kind, _ in out.events:
+            if kind == "pilot_stale":
+                self.set_state("degraded")
+            elif kind == "pilot_resumed" and self.state == "degraded":
+                self.set_state("active")
         self.last_output = out
         return Output(out.haptic.tick, out.haptic.t, msgs, out.events)
 
     def on_estop(self, event) -> int:
         return self.stamp
 
-    def _step(self, human, robot, tick: int, t: float) -> ReferenceOutput:
+    def _step(self, human, robot, tick: int, t: float, ticks: int = 1) -> ReferenceOutput:
         """The core's tick; a bug in it (it should not raise) holds the last Reference with
         zero haptic force and one fault event per episode, instead of killing the loop."""
         try:
-            out = self.core.step(human, robot, tick, t)
+            out = self.core.step(human, robot, tick, t, ticks)
         except Exception as exc:
             self.count("core_errors")
             if not self._core_failing:

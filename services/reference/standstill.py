@@ -49,14 +49,14 @@ class AutonomousStandstill:
         fm = self.lateral.model
         return abs(self.hwr.xd) < self.cfg.rest_tolerance and (not fm.active or fm.settled)
 
-    def phase(self) -> tuple[int, int]:
-        """The autonomous clock's (transition, stance): phases of whole estimated ticks, no
-        lift-off once at rest."""
+    def phase(self, tick_dt: float) -> tuple[int, int]:
+        """The autonomous clock's (transition, stance) for a tick of ``tick_dt``: phases of
+        whole estimated ticks, no lift-off once at rest."""
         hwr, g = self.hwr, self.gait
         half = 0.5 * self.dt
         if hwr.phase == Phase.SSP:
-            if hwr.t + self.dt >= g.t_ssp - half:
+            if hwr.t + tick_dt >= g.t_ssp - half:
                 return S2D, 1 - hwr.stance
-        elif not self.at_rest() and hwr.t + self.dt >= g.t_dsp - half:
+        elif not self.at_rest() and hwr.t + tick_dt >= g.t_dsp - half:
             return D2S, hwr.stance  # the newest foot (the DSP stance) carries the SSP
         return NONE, hwr.stance
