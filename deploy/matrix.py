@@ -428,6 +428,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "a setting of one service for every run (repeatable), e.g. "
         "reference.foothold.dsp_model=constant_velocity",
     )
+    p.add_argument(
+        "--config",
+        dest="config_file",
+        metavar="FILE.toml",
+        help="settings file for every run, as `run --config` takes it (before the --set "
+        "options), e.g. deploy/profiles/land-with-pilot.toml",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -449,7 +456,13 @@ def main(args: argparse.Namespace) -> int:
         )
 
     from common.config import ConfigError
+    from deploy.settings import SettingsError, collect
 
+    try:
+        sets = [f"{svc}.{setting}" for svc, setting in collect(args.sets, args.config_file)]
+    except SettingsError as exc:
+        print(f"telelocomotion matrix: {exc}", file=sys.stderr)
+        return 2
     try:
         rows = run_matrix(
             args.pilots,
@@ -461,7 +474,7 @@ def main(args: argparse.Namespace) -> int:
             out,
             progress,
             args.placement,
-            args.sets,
+            sets,
             args.first_pilot,
         )
     except NotImplementedError as exc:
@@ -479,7 +492,8 @@ def main(args: argparse.Namespace) -> int:
         "placement": args.placement if args.mode == "realtime" else "one process",
         "max_s": args.max_s,
         "stand_after_s": args.stand_after,
-        "sets": args.sets,
+        "config_file": args.config_file,
+        "sets": sets,
         "wall_s": time.monotonic() - t0,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
     }

@@ -79,6 +79,33 @@ def test_matrix_settings_are_split_per_service_and_a_malformed_one_fails_before_
     assert not any(tmp_path.iterdir())
 
 
+def test_matrix_config_file_reaches_every_run_before_the_sets_and_a_missing_one_fails(
+    tmp_path, capsys
+) -> None:
+    import argparse
+    import json
+    from pathlib import Path
+
+    from deploy.matrix import add_arguments, main
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    profile = Path(__file__).resolve().parents[1] / "deploy" / "profiles" / "land-with-pilot.toml"
+    common = ["--pilots", "1", "--scenarios", "stand", "--max-s", "0.05", "--quiet"]
+    args = parser.parse_args(
+        [*common, "--out", str(tmp_path / "ok"), "--config", str(profile),
+         "--set", "controller.blend.duration=0.04"]
+    )  # fmt: skip
+    assert main(args) == 0
+    meta = json.loads((tmp_path / "ok" / "matrix.json").read_text())["meta"]
+    assert meta["sets"][0] == "controller.swing.touchdown_descent=0.0"
+    assert meta["sets"][-1] == "controller.blend.duration=0.04"  # the --set comes last: it wins
+    args = parser.parse_args([*common, "--out", str(tmp_path / "no"), "--config", "/no/such.toml"])
+    assert main(args) == 2
+    assert "/no/such.toml: no such file" in capsys.readouterr().err
+    assert not (tmp_path / "no").exists()
+
+
 def test_error_parts_split_a_gain_from_what_is_off_its_shape() -> None:
     t = np.arange(0.0, 7.6, 0.001)  # whole periods of both
     ref = 0.02 * np.sin(2.0 * np.pi * t / 0.76)
